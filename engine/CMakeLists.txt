@@ -1,0 +1,14 @@
+add_library(sclera_engine
+  cli/cli.cc
+  cli/kinematics_commands.cc
+  cli/parse.cc
+)
+add_library(sclera::engine ALIAS sclera_engine)
+target_include_directories(sclera_engine PUBLIC ${PROJECT_SOURCE_DIR})
+target_compile_definitions(sclera_engine PRIVATE SCLERA_DATA_DIR="${SCLERA_DATA_DIR}")
+target_link_libraries(sclera_engine
+  PUBLIC sclera::tasks sclera::hw sclera::geometry
+  PRIVATE CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt sclera_warnings)
+
+add_executable(sclera main.cc)
+target_link_libraries(sclera PRIVATE sclera::engine sclera_warnings)

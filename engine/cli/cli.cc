@@ -1,0 +1,89 @@
+#include "engine/cli/cli.h"
+
+#include <exception>
+
+#include <CLI/CLI.hpp>
+
+#include "engine/cli/commands.h"
+#include "engine/cli/parse.h"
+#include "geometry/io/yaml_reader.h"
+
+namespace sclera::cli {
+namespace {
+
+void AddCommon(CLI::App* command, KinematicsOptions* o) {
+  command->add_option("--robot", o->robot_file, "Robot file (YAML)")
+      ->default_str(DefaultRobotFile().string());
+  command->add_option("--arm", o->arm, "Arm name in the robot file (default: the first)");
+  command->add_option("--calibration", o->calibration_file,
+                      "Calibration file (YAML): calibrated FK and the OCT frame M");
+  command->add_option("--stage", o->stage, "Stage reading x_mm,y_mm,z_mm (default: home)");
+  command->add_flag("--json", o->json, "Machine-readable output");
+}
+
+}  // namespace
+
+int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
+  CLI::App app{"sclera: OCT-guided planning and execution for intraocular robots"};
+  app.require_subcommand(0, 1);
+
+  FkOptions fk;
+  fk.common.robot_file = DefaultRobotFile().string();
+  CLI::App* fk_cmd =
+      app.add_subcommand("fk", "Forward kinematics: tip and tool axis of a configuration");
+  AddCommon(fk_cmd, &fk.common);
+  fk_cmd->add_option("--joints", fk.joints, "theta1_deg,theta2_deg,d3_mm,theta4_deg")->required();
+
+  IkOptionsCli ik;
+  ik.common.robot_file = DefaultRobotFile().string();
+  CLI::App* ik_cmd = app.add_subcommand("ik", "Inverse kinematics: joints for a tip position");
+  AddCommon(ik_cmd, &ik.common);
+  ik_cmd->add_option("--tip", ik.tip, "Tip position x_mm,y_mm,z_mm")->required();
+  ik_cmd
+      ->add_option("--frame", ik.frame,
+                   "Frame of --tip: B (arm base) or M (OCT; needs --calibration)")
+      ->check(CLI::IsMember({"B", "M"}));
+  ik_cmd->add_option("--near", ik.near,
+                     "Current state theta1_deg,theta2_deg,d3_mm,theta4_deg: the solution "
+                     "nearest it is chosen, theta4 is kept (default: all zero)");
+
+  DemoOptions demo;
+  demo.robot_file = DefaultRobotFile().string();
+  CLI::App* demo_cmd = app.add_subcommand("demo", "Kinematics demonstration (the default job)");
+  demo_cmd->add_option("--robot", demo.robot_file, "Robot file (YAML)");
+  demo_cmd->add_flag("--json", demo.json, "Machine-readable output");
+
+  std::vector<std::string> reversed(args.rbegin(), args.rend());
+  try {
+    app.parse(reversed);
+  } catch (const CLI::CallForHelp&) {
+    out << app.help();
+    return kExitOk;
+  } catch (const CLI::CallForAllHelp&) {
+    out << app.help("", CLI::AppFormatMode::All);
+    return kExitOk;
+  } catch (const CLI::ParseError& e) {
+    err << "sclera: " << e.what() << " (see sclera --help)\n";
+    return kExitUsage;
+  }
+
+  try {
+    if (fk_cmd->parsed()) return RunFk(fk, out);
+    if (ik_cmd->parsed()) return RunIk(ik, out);
+    return RunDemo(demo, out);
+  } catch (const UsageError& e) {
+    err << "sclera: " << e.what() << "\n";
+    return kExitUsage;
+  } catch (const SchemaError& e) {
+    err << "sclera: " << e.what() << "\n";
+    return kExitUsage;
+  } catch (const std::invalid_argument& e) {
+    err << "sclera: " << e.what() << "\n";
+    return kExitUsage;
+  } catch (const std::exception& e) {
+    err << "sclera: internal error: " << e.what() << "\n";
+    return kExitFailure;
+  }
+}
+
+}  // namespace sclera::cli

@@ -1,0 +1,58 @@
+#include "engine/cli/parse.h"
+
+#include <fmt/format.h>
+
+#include "geometry/io/units.h"
+
+namespace sclera::cli {
+
+std::vector<double> ParseNumberList(std::string_view option, std::string_view text, std::size_t n,
+                                    std::string_view what) {
+  std::vector<double> values;
+  std::size_t start = 0;
+  while (true) {
+    const std::size_t comma = text.find(',', start);
+    const std::string_view item =
+        text.substr(start, comma == std::string_view::npos ? text.npos : comma - start);
+    try {
+      values.push_back(ParseFiniteNumber(item));
+    } catch (const std::invalid_argument&) {
+      throw UsageError(fmt::format("{}: '{}' is not a finite number; expected {} numbers {}",
+                                   option, item, n, what));
+    }
+    if (comma == std::string_view::npos) break;
+    start = comma + 1;
+  }
+  if (values.size() != n) {
+    throw UsageError(fmt::format("{}: got {} values in '{}'; expected {} numbers {}", option,
+                                 values.size(), text, n, what));
+  }
+  return values;
+}
+
+JointVector ParseJoints(std::string_view option, std::string_view text, const JointLimits& limits) {
+  const std::vector<double> v =
+      ParseNumberList(option, text, 4, "theta1_deg,theta2_deg,d3_mm,theta4_deg");
+  JointVector q;
+  for (int j = 0; j < kNumArmJoints; ++j) {
+    q[j] = JointFromFileUnits(j, v[j]);
+    if (q[j] < limits.lower[j] || q[j] > limits.upper[j]) {
+      const char* unit = j == kD3 ? "mm" : "deg";
+      throw UsageError(fmt::format("{}: {} = {} {} is outside its limits [{}, {}] {}", option,
+                                   JointName(j), v[j], unit, JointToFileUnits(j, limits.lower[j]),
+                                   JointToFileUnits(j, limits.upper[j]), unit));
+    }
+  }
+  return q;
+}
+
+Eigen::Vector3d ParsePointMm(std::string_view option, std::string_view text) {
+  const std::vector<double> v = ParseNumberList(option, text, 3, "x_mm,y_mm,z_mm");
+  return Eigen::Vector3d(v[0], v[1], v[2]) * 1e-3;
+}
+
+std::filesystem::path DefaultRobotFile() {
+  return std::filesystem::path(SCLERA_DATA_DIR) / "robots" / "iriss2.yaml";
+}
+
+}  // namespace sclera::cli

@@ -1,0 +1,16 @@
+add_library(sclera_geometry
+  io/units.cc
+  io/yaml_reader.cc
+  kinematics/calibrated_arm.cc
+  kinematics/dh_chain.cc
+  kinematics/ik_result.cc
+  kinematics/joint_limits.cc
+  kinematics/spm_arm.cc
+  math/rigid_transform.cc
+  robot/robot_description.cc
+)
+add_library(sclera::geometry ALIAS sclera_geometry)
+target_include_directories(sclera_geometry PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(sclera_geometry
+  PUBLIC Eigen3::Eigen yaml-cpp
+  PRIVATE fmt::fmt sclera_warnings)

@@ -1,0 +1,32 @@
+include(GoogleTest)
+
+# One test program per source folder; each test file mirrors the code it checks.
+function(sclera_test name)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES} support/test_data.cc)
+  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest_main sclera_warnings)
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+  target_compile_definitions(${name} PRIVATE
+    SCLERA_DATA_DIR="${SCLERA_DATA_DIR}"
+    SCLERA_BINARY="$<TARGET_FILE:sclera>")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+sclera_test(geometry_tests
+  SOURCES
+    geometry/calibrated_arm_test.cc
+    geometry/dh_chain_test.cc
+    geometry/rigid_transform_test.cc
+    geometry/robot_description_test.cc
+    geometry/spm_arm_test.cc
+    geometry/units_test.cc
+  LIBS sclera::geometry)
+
+sclera_test(hw_tests
+  SOURCES hw/encoder_test.cc
+  LIBS sclera::hw)
+
+sclera_test(engine_tests
+  SOURCES engine/cli_test.cc
+  LIBS sclera::engine)
+add_dependencies(engine_tests sclera)
