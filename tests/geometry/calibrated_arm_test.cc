@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "geometry/io/yaml_reader.h"
+#include "tests/support/kinematics_fixtures.h"
 #include "tests/support/test_data.h"
 
 namespace sclera {
@@ -117,15 +118,10 @@ TEST_F(CalibratedArmTest, CalibrationJacobianMatchesFiniteDifferences) {
     }
     // Joint Jacobian in M against finite differences too.
     const ArmJacobian Jq = arm.JointJacobianInM(q);
-    for (int j = 0; j < kNumArmJoints; ++j) {
-      const double h = j == kD3 ? 1e-7 : 1e-6;
-      JointVector qp = q, qm = q;
-      qp[j] += h;
-      qm[j] -= h;
-      const Eigen::Vector3d dp =
-          (arm.ToolPoseInM(qp, s).translation() - arm.ToolPoseInM(qm, s).translation()) / (2 * h);
-      ASSERT_LT((Jq.block<3, 1>(0, j) - dp).norm(), 1e-9);
-    }
+    const ArmJacobian fd = test::FiniteDifferenceJacobian(
+        [&arm, &s](const JointVector& x) { return arm.ToolPoseInM(x, s); }, q);
+    ASSERT_LT((Jq.topRows<3>() - fd.topRows<3>()).cwiseAbs().maxCoeff(), 1e-9);
+    ASSERT_LT((Jq.bottomRows<3>() - fd.bottomRows<3>()).cwiseAbs().maxCoeff(), 1e-8);
   }
 }
 
@@ -171,16 +167,9 @@ TEST_F(CalibratedArmTest, UnreachableTargetsGiveTheNearestTipAndNeverThrow) {
     if (!p_B.allFinite()) continue;
     EXPECT_LT((arm.ToolPoseInB(r.q).translation() - r.p_tip).norm(), 1e-15);
     // No in-limits configuration on a grid comes closer (independent search).
-    const JointLimits& L = arm.limits();
-    double grid_best = 1e9;
-    for (int a = 0; a <= 35; ++a)
-      for (int b = 0; b <= 40; ++b)
-        for (int d = 0; d <= 65; ++d) {
-          const JointVector q(L.lower[0] + a * (L.upper[0] - L.lower[0]) / 35,
-                              L.lower[1] + b * (L.upper[1] - L.lower[1]) / 40,
-                              L.lower[2] + d * (L.upper[2] - L.lower[2]) / 65, 0.0);
-          grid_best = std::min(grid_best, (arm.ToolPoseInB(q).translation() - p_B).norm());
-        }
+    const double grid_best = test::GridNearestTipDistance(
+        [&arm](const JointVector& q) { return arm.ToolPoseInB(q).translation(); }, arm.limits(),
+        p_B, 35, 40, 65);
     EXPECT_LE(r.error, grid_best + 1e-9) << p_B.transpose();
   }
 }

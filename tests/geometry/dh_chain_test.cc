@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/support/kinematics_fixtures.h"
 #include "tests/support/test_data.h"
 
 namespace sclera {
@@ -107,17 +108,10 @@ TEST_F(DhChainTest, JointJacobianMatchesFiniteDifferences) {
     chain.TipAndJacobian(q, &p, &J3);
     ASSERT_LT((J3 - J.block<3, 3>(0, 0)).cwiseAbs().maxCoeff(), 1e-15);
     ASSERT_LT((p - frames.X_BT.translation()).norm(), 1e-18);
-    for (int j = 0; j < kNumArmJoints; ++j) {
-      const double h = j == kD3 ? 1e-7 : 1e-6;
-      JointVector qp = q, qm = q;
-      qp[j] += h;
-      qm[j] -= h;
-      const RigidTransform Xp = chain.ToolPose(qp), Xm = chain.ToolPose(qm);
-      const Eigen::Vector3d dp = (Xp.translation() - Xm.translation()) / (2 * h);
-      const Eigen::Vector3d du = (Xp.rotation().col(2) - Xm.rotation().col(2)) / (2 * h);
-      ASSERT_LT((J.block<3, 1>(0, j) - dp).norm(), 1e-9) << "joint " << j;
-      ASSERT_LT((J.block<3, 1>(3, j) - du).norm(), 1e-8) << "joint " << j;
-    }
+    const ArmJacobian fd = test::FiniteDifferenceJacobian(
+        [&chain](const JointVector& x) { return chain.ToolPose(x); }, q);
+    ASSERT_LT((J.topRows<3>() - fd.topRows<3>()).cwiseAbs().maxCoeff(), 1e-9);
+    ASSERT_LT((J.bottomRows<3>() - fd.bottomRows<3>()).cwiseAbs().maxCoeff(), 1e-8);
   }
 }
 

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "geometry/kinematics/calibrated_arm.h"
+#include "tests/support/kinematics_fixtures.h"
 #include "tests/support/test_data.h"
 
 namespace sclera {
@@ -20,14 +21,7 @@ class SpmArmTest : public ::testing::Test {
   SpmArmTest()
       : robot_(LoadRobotDescription(test::Iriss2RobotFile())), arm_(SpmArm::FromRobot(robot_)) {}
 
-  JointVector RandomInLimits() {
-    JointVector q;
-    for (int j = 0; j < kNumArmJoints; ++j) {
-      q[j] = std::uniform_real_distribution<double>(arm_.limits().lower[j],
-                                                    arm_.limits().upper[j])(rng_);
-    }
-    return q;
-  }
+  JointVector RandomInLimits() { return test::RandomJoints(robot_, rng_); }
 
   RobotDescription robot_;
   SpmArm arm_;
@@ -170,18 +164,9 @@ TEST_F(SpmArmTest, OutOfLimitTargetsAreUnreachableWithTheNearestTip) {
     EXPECT_LT((arm_.TipPosition(r.q) - r.p_tip).norm(), 1e-15);
     EXPECT_NEAR(r.error, (r.p_tip - p).norm(), 1e-15);
     // Independent truth: no in-limits configuration on a fine grid comes closer.
-    double grid_best = 1e9;
-    const JointLimits& L = arm_.limits();
-    for (int a = 0; a <= 70; ++a) {
-      for (int b = 0; b <= 80; ++b) {
-        for (int c = 0; c <= 130; ++c) {
-          const JointVector q(L.lower[0] + a * (L.upper[0] - L.lower[0]) / 70,
-                              L.lower[1] + b * (L.upper[1] - L.lower[1]) / 80,
-                              L.lower[2] + c * (L.upper[2] - L.lower[2]) / 130, 0.0);
-          grid_best = std::min(grid_best, (arm_.TipPosition(q) - p).norm());
-        }
-      }
-    }
+    const double grid_best =
+        test::GridNearestTipDistance([this](const JointVector& q) { return arm_.TipPosition(q); },
+                                     arm_.limits(), p, 70, 80, 130);
     EXPECT_LE(r.error, grid_best + 1e-9) << q_out.transpose();
   }
   // Non-finite targets are reported, not thrown.
@@ -200,16 +185,10 @@ TEST_F(SpmArmTest, JacobianMatchesFiniteDifferences) {
   for (int i = 0; i < 500; ++i) {
     const JointVector q = RandomInLimits();
     const ArmJacobian J = arm_.Jacobian(q);
-    for (int j = 0; j < kNumArmJoints; ++j) {
-      const double h = j == kD3 ? 1e-7 : 1e-6;
-      JointVector qp = q, qm = q;
-      qp[j] += h;
-      qm[j] -= h;
-      const Eigen::Vector3d dp = (arm_.TipPosition(qp) - arm_.TipPosition(qm)) / (2 * h);
-      const Eigen::Vector3d du = (arm_.ToolAxis(qp) - arm_.ToolAxis(qm)) / (2 * h);
-      ASSERT_LT((J.block<3, 1>(0, j) - dp).norm(), 1e-9) << "joint " << j;
-      ASSERT_LT((J.block<3, 1>(3, j) - du).norm(), 1e-8) << "joint " << j;
-    }
+    const ArmJacobian fd = test::FiniteDifferenceJacobian(
+        [this](const JointVector& x) { return arm_.ToolPose(x); }, q);
+    ASSERT_LT((J.topRows<3>() - fd.topRows<3>()).cwiseAbs().maxCoeff(), 1e-9);
+    ASSERT_LT((J.bottomRows<3>() - fd.bottomRows<3>()).cwiseAbs().maxCoeff(), 1e-8);
   }
 }
 
