@@ -25,6 +25,7 @@ find_package(yaml-cpp REQUIRED)
 find_package(nlohmann_json 3.11 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(fmt REQUIRED)
+find_package(Threads REQUIRED)
 
 # Where the data folder is, for the command's defaults and the tests.
 set(SCLERA_DATA_DIR "${CMAKE_CURRENT_SOURCE_DIR}/data")

@@ -7,10 +7,17 @@ add_library(sclera_geometry
   kinematics/joint_limits.cc
   kinematics/spm_arm.cc
   math/rigid_transform.cc
+  oct/eye_phantom.cc
+  oct/volume.cc
   robot/robot_description.cc
 )
 add_library(sclera::geometry ALIAS sclera_geometry)
 target_include_directories(sclera_geometry PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(sclera_geometry
-  PUBLIC Eigen3::Eigen yaml-cpp
+  PUBLIC Eigen3::Eigen yaml-cpp Threads::Threads
   PRIVATE fmt::fmt sclera_warnings)
+
+# OCT volume files (NRRD, TIFF stacks) and their fuzzing live in their own list.
+include(${CMAKE_CURRENT_SOURCE_DIR}/oct/io.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/oct/localize.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/oct/segment.cmake OPTIONAL)

@@ -14,6 +14,10 @@ packages=(
   libfmt-dev
   libgtest-dev libgmock-dev
   libbenchmark-dev
+  zlib1g-dev
+  libopencv-dev
+  clang-14 libfuzzer-14-dev
+  python3-onnx
 )
 
 missing=()

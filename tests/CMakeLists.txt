@@ -22,6 +22,10 @@ sclera_test(geometry_tests
     geometry/units_test.cc
   LIBS sclera::geometry)
 
+sclera_test(oct_tests
+  SOURCES oct/eye_phantom_test.cc
+  LIBS sclera::geometry)
+
 sclera_test(hw_tests
   SOURCES hw/encoder_test.cc
   LIBS sclera::hw)
@@ -30,3 +34,7 @@ sclera_test(engine_tests
   SOURCES engine/cli_test.cc
   LIBS sclera::engine)
 add_dependencies(engine_tests sclera)
+
+include(${CMAKE_CURRENT_SOURCE_DIR}/oct_io.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/oct_localize.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/oct_segment.cmake OPTIONAL)
