@@ -1,6 +1,7 @@
 add_library(sclera_engine
   cli/cli.cc
   cli/kinematics_commands.cc
+  cli/oct_commands.cc
   cli/parse.cc
 )
 add_library(sclera::engine ALIAS sclera_engine)

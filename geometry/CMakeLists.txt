@@ -8,6 +8,7 @@ add_library(sclera_geometry
   kinematics/spm_arm.cc
   math/rigid_transform.cc
   oct/eye_phantom.cc
+  oct/recorded_eye.cc
   oct/volume.cc
   robot/robot_description.cc
 )

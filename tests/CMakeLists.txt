@@ -9,7 +9,8 @@ function(sclera_test name)
   target_compile_definitions(${name} PRIVATE
     SCLERA_DATA_DIR="${SCLERA_DATA_DIR}"
     SCLERA_BINARY="$<TARGET_FILE:sclera>")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+  # Test names carry their program's name, so that `ctest -R geometry_tests` selects one program.
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_PREFIX "${name}.")
 endfunction()
 
 sclera_test(geometry_tests
@@ -23,7 +24,7 @@ sclera_test(geometry_tests
   LIBS sclera::geometry)
 
 sclera_test(oct_tests
-  SOURCES oct/eye_phantom_test.cc
+  SOURCES oct/eye_phantom_test.cc oct/recorded_eye_test.cc
   LIBS sclera::geometry)
 
 sclera_test(hw_tests

@@ -5,8 +5,10 @@
 #include <CLI/CLI.hpp>
 
 #include "engine/cli/commands.h"
+#include "engine/cli/oct_commands.h"
 #include "engine/cli/parse.h"
 #include "geometry/io/yaml_reader.h"
+#include "geometry/oct/nrrd.h"
 
 namespace sclera::cli {
 namespace {
@@ -53,6 +55,24 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   demo_cmd->add_option("--robot", demo.robot_file, "Robot file (YAML)");
   demo_cmd->add_flag("--json", demo.json, "Machine-readable output");
 
+  PhantomCliOptions phantom;
+  CLI::App* phantom_cmd = app.add_subcommand(
+      "phantom", "Synthetic pig-eye OCT scan with truth, as a recorded-eye folder");
+  phantom_cmd->add_option("--kind", phantom.kind, "anterior or posterior")->required();
+  phantom_cmd->add_option("--seed", phantom.seed,
+                          "Random seed (the scan is deterministic per seed)");
+  phantom_cmd->add_option("--size", phantom.size, "Samples NXxNYxND: lateral x, lateral y, depth");
+  phantom_cmd->add_option("--fov", phantom.field_of_view, "Field of view x_mm,y_mm,depth_mm");
+  phantom_cmd->add_option("--tool", phantom.tool,
+                          "none, random, or tip_x,tip_y,tip_z,axis_x,axis_y,axis_z,diameter (mm)");
+  phantom_cmd->add_flag("--optics", phantom.optics,
+                        "Depth as optical path and refraction at the cornea, as a real scan");
+  phantom_cmd->add_flag("--depth-last", phantom.depth_last,
+                        "Store the depth axis last (default: first, as scanners write)");
+  phantom_cmd->add_option("--type", phantom.type, "Voxel type: uint8, uint16 or float (dB)");
+  phantom_cmd->add_option("--out", phantom.out, "Output folder")->required();
+  phantom_cmd->add_flag("--json", phantom.json, "Machine-readable output");
+
   std::vector<std::string> reversed(args.rbegin(), args.rend());
   try {
     app.parse(reversed);
@@ -70,11 +90,15 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   try {
     if (fk_cmd->parsed()) return RunFk(fk, out);
     if (ik_cmd->parsed()) return RunIk(ik, out);
+    if (phantom_cmd->parsed()) return RunPhantom(phantom, out, err);
     return RunDemo(demo, out);
   } catch (const UsageError& e) {
     err << "sclera: " << e.what() << "\n";
     return kExitUsage;
   } catch (const SchemaError& e) {
+    err << "sclera: " << e.what() << "\n";
+    return kExitUsage;
+  } catch (const VolumeFileError& e) {
     err << "sclera: " << e.what() << "\n";
     return kExitUsage;
   } catch (const std::invalid_argument& e) {

@@ -6,6 +6,7 @@
 #include <complex>
 #include <limits>
 #include <memory>
+#include <mutex>
 #include <numbers>
 #include <random>
 #include <stdexcept>
@@ -521,6 +522,10 @@ std::uint64_t RowSeed(std::uint64_t seed, std::int64_t row, int stream) {
 // Runs body(i) for i in [0, n) on the machine's cores.
 template <typename Body>
 void ParallelFor(std::int64_t n, const Body& body) {
+  if (n == 1) {
+    body(0);
+    return;
+  }
   const std::int64_t threads = std::clamp<std::int64_t>(std::thread::hardware_concurrency(), 1,
                                                         std::min<std::int64_t>(n, 16));
   std::atomic<std::int64_t> next{0};
@@ -680,6 +685,13 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
   // A bent ray drifts laterally; its column profile is re-evaluated once it has moved this far.
   constexpr double kProfileTolerance = 1 * kUm;
 
+  std::mutex progress_mutex;
+  std::int64_t rows_done = 0;
+  const auto row_done = [&] {
+    if (!options.progress) return;
+    const std::lock_guard<std::mutex> lock(progress_mutex);
+    options.progress(static_cast<double>(++rows_done) / (2.0 * ny));
+  };
   const auto render_row = [&](std::int64_t iy) {
     std::mt19937_64 row_rng(RowSeed(options.seed, iy, 1));
     std::normal_distribution<float> gauss(0.0f, 1.0f);
@@ -806,6 +818,7 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
         }
       }
     }
+    row_done();
   };
   ParallelFor(ny, render_row);
 
@@ -860,6 +873,7 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
         }
       }
     }
+    row_done();
   };
   ParallelFor(ny, detect_row);
   // Image truth is measured from the plane of sample 0's leading edge (z = 0); shift it and the
@@ -884,6 +898,7 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
   out.surfaces = std::move(surfaces);
   out.tool = options.tool;
   out.options = options;
+  out.options.progress = nullptr;  // the caller's callback need not outlive this call
   return out;
 }
 

@@ -2,6 +2,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -73,6 +74,8 @@ struct PhantomOptions {
   VoxelType voxel_type = VoxelType::kUInt8;
   ScannerModel scanner;
   OcularMedia media;
+  /// Called with the fraction done (0…1) as rows complete, from one thread at a time.
+  std::function<void(double)> progress;
 };
 
 /// A labelled surface's truth over the volume's lateral grid.

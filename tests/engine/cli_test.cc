@@ -13,6 +13,9 @@
 #include <nlohmann/json.hpp>
 
 #include "geometry/kinematics/calibrated_arm.h"
+#include "geometry/oct/eye_phantom.h"
+#include "geometry/oct/nrrd.h"
+#include "geometry/oct/recorded_eye.h"
 #include "tests/support/test_data.h"
 
 namespace sclera {
@@ -185,6 +188,53 @@ TEST(Cli, DefaultJobRunsTheKinematicsDemonstration) {
   const Outcome help = RunSclera("--help");
   EXPECT_EQ(help.exit_code, 0);
   EXPECT_THAT(help.out, HasSubstr("fk"));
+}
+
+TEST(Cli, PhantomWritesARecordedEyeThatMatchesTheLibrary) {
+  const std::filesystem::path dir = test::TempDir("cli_phantom") / "eye";
+  const Outcome o =
+      RunSclera("phantom --kind posterior --seed 5 --size 40x6x100 --tool random --json --out " +
+                dir.string());
+  ASSERT_EQ(o.exit_code, 0) << o.err;
+  const Json j = Json::parse(o.out);
+  EXPECT_EQ(j["kind"], "posterior");
+  EXPECT_EQ(j["sizes"], Json::parse("[100, 40, 6]"));  // depth first, as scanners write
+  EXPECT_EQ(j["depth_axis"], 0);
+  EXPECT_EQ(j["surfaces"], Json::parse(R"(["ilm", "rpe"])"));
+  // The same scan as the library makes for the same options.
+  PhantomOptions options;
+  options.kind = EyeKind::kPosterior;
+  options.seed = 5;
+  options.size = {40, 6, 100};
+  options.random_tool = true;
+  const Phantom expected = MakePhantom(options);
+  const RecordedEye eye = LoadRecordedEye(dir);
+  const Volume v = ReadNrrd(eye.volumes[0].file);
+  ASSERT_EQ(v.byte_count(), expected.volume.byte_count());
+  EXPECT_TRUE(std::equal(v.bytes(), v.bytes() + v.byte_count(), expected.volume.bytes()));
+  EXPECT_LT((Vec(j["tool"]["tip_mm"]) * 1e-3 - expected.tool->tip).norm(), 1e-12);
+}
+
+TEST(Cli, PhantomRejectsBadOptions) {
+  const std::string out = " --out " + (test::TempDir("cli_phantom_bad") / "eye").string();
+  const std::pair<std::string, std::string> cases[] = {
+      {"phantom --kind sideways" + out,
+       "--kind: 'sideways' is not an eye kind; expected anterior or posterior"},
+      {"phantom --kind anterior --size 12x3" + out,
+       "--size: '12x3' is not NXxNYxND \\(e.g. 128x32x384\\)"},
+      {"phantom --kind anterior --size 1x3x9" + out,
+       "--size: '1x3x9': each count must lie in \\[2, 8192\\]"},
+      {"phantom --kind anterior --fov 1,2,-3" + out,
+       "--fov: each extent must lie in \\(0, 50\\] mm"},
+      {"phantom --kind anterior --type double" + out,
+       "--type: 'double' is not one of uint8, uint16, float"},
+      {"phantom --kind anterior --tool 1,2,3,0,0,0,0.3" + out, "--tool: the axis must not be zero"},
+  };
+  for (const auto& [args, pattern] : cases) {
+    const Outcome o = RunSclera(args);
+    EXPECT_EQ(o.exit_code, 2) << args;
+    EXPECT_THAT(o.err, MatchesRegex("sclera: " + pattern + "\n")) << args << "\n" << o.err;
+  }
 }
 
 }  // namespace
