@@ -149,6 +149,7 @@ struct ColumnProfile {
   std::array<double, 6> surface_z{};
 
   void Start(Tissue t) {
+    hint = 0;
     tops.clear();
     tops.emplace_back(-std::numeric_limits<double>::infinity(), t);
   }
@@ -157,11 +158,15 @@ struct ColumnProfile {
     if (std::isnan(z)) return;
     tops.emplace_back(std::max(z, tops.back().first), t);
   }
+  // Rays go down the column, so the search starts where the last one ended.
   [[nodiscard]] Tissue At(double z) const {
-    std::size_t i = tops.size() - 1;
+    std::size_t i = std::min(hint, tops.size() - 1);
     while (i > 0 && z < tops[i].first) --i;
+    while (i + 1 < tops.size() && z >= tops[i + 1].first) ++i;
+    hint = i;
     return tops[i].second;
   }
+  mutable std::size_t hint = 0;
 };
 
 // The anatomy as height fields in M (z down, sample 0 at z = 0) and a region label per point.
@@ -476,39 +481,6 @@ void GaussianKernel(double sigma, std::vector<double>* k) {
   for (double& v : *k) v /= sum;
 }
 
-// In-place separable convolution of a complex field along one axis of an (n0, n1, n2) grid.
-void ConvolveAxis(std::vector<std::complex<float>>* field, const std::array<std::int64_t, 3>& n,
-                  int axis, double sigma) {
-  if (sigma < 0.05) return;
-  std::vector<double> k;
-  GaussianKernel(sigma, &k);
-  const int half = static_cast<int>(k.size() / 2);
-  const std::int64_t stride = axis == 0 ? 1 : (axis == 1 ? n[0] : n[0] * n[1]);
-  const std::int64_t len = n[axis];
-  std::vector<std::complex<float>> line(static_cast<std::size_t>(len));
-  const std::int64_t count = n[0] * n[1] * n[2] / len;
-  for (std::int64_t line_index = 0; line_index < count; ++line_index) {
-    // Start offset of this line.
-    std::int64_t start;
-    if (axis == 0) {
-      start = line_index * n[0];
-    } else if (axis == 1) {
-      start = (line_index % n[0]) + (line_index / n[0]) * n[0] * n[1];
-    } else {
-      start = line_index;
-    }
-    for (std::int64_t i = 0; i < len; ++i) line[i] = (*field)[start + i * stride];
-    for (std::int64_t i = 0; i < len; ++i) {
-      std::complex<double> acc = 0.0;
-      for (int j = -half; j <= half; ++j) {
-        const std::int64_t s = std::clamp<std::int64_t>(i + j, 0, len - 1);
-        acc += k[j + half] * std::complex<double>(line[s]);
-      }
-      (*field)[start + i * stride] = std::complex<float>(acc);
-    }
-  }
-}
-
 // Seed of B-scan row `row` for stream `stream`: rows are rendered in parallel, each from its own
 // generator, so the result depends on the seed alone, not on the number of threads.
 std::uint64_t RowSeed(std::uint64_t seed, std::int64_t row, int stream) {
@@ -536,6 +508,43 @@ void ParallelFor(std::int64_t n, const Body& body) {
     });
   }
   for (std::thread& t : pool) t.join();
+}
+
+// In-place separable convolution of a complex field along one axis of an (n0, n1, n2) grid,
+// lines in parallel.
+void ConvolveAxis(std::vector<std::complex<float>>* field, const std::array<std::int64_t, 3>& n,
+                  int axis, double sigma) {
+  if (sigma < 0.05) return;
+  std::vector<double> k;
+  GaussianKernel(sigma, &k);
+  const int half = static_cast<int>(k.size() / 2);
+  const std::int64_t stride = axis == 0 ? 1 : (axis == 1 ? n[0] : n[0] * n[1]);
+  const std::int64_t len = n[axis];
+  const std::int64_t count = n[0] * n[1] * n[2] / len;
+  constexpr std::int64_t kLinesPerTask = 256;
+  ParallelFor((count + kLinesPerTask - 1) / kLinesPerTask, [&](std::int64_t task) {
+    std::vector<std::complex<float>> line(static_cast<std::size_t>(len));
+    const std::int64_t end = std::min(count, (task + 1) * kLinesPerTask);
+    for (std::int64_t line_index = task * kLinesPerTask; line_index < end; ++line_index) {
+      std::int64_t start;
+      if (axis == 0) {
+        start = line_index * n[0];
+      } else if (axis == 1) {
+        start = (line_index % n[0]) + (line_index / n[0]) * n[0] * n[1];
+      } else {
+        start = line_index;
+      }
+      for (std::int64_t i = 0; i < len; ++i) line[i] = (*field)[start + i * stride];
+      for (std::int64_t i = 0; i < len; ++i) {
+        std::complex<float> acc = 0.0f;
+        for (int j = -half; j <= half; ++j) {
+          const std::int64_t s = std::clamp<std::int64_t>(i + j, 0, len - 1);
+          acc += static_cast<float>(k[j + half]) * line[s];
+        }
+        (*field)[start + i * stride] = acc;
+      }
+    }
+  });
 }
 
 PhantomTool RandomTool(std::mt19937_64& rng, const Anatomy& anatomy, EyeKind kind,
