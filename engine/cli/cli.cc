@@ -73,6 +73,35 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   phantom_cmd->add_option("--out", phantom.out, "Output folder")->required();
   phantom_cmd->add_flag("--json", phantom.json, "Machine-readable output");
 
+  CLI::App* oct_cmd = app.add_subcommand("oct", "OCT volumes: tool localization, segmentation");
+  oct_cmd->require_subcommand(1);
+  LocalizeCliOptions localize;
+  CLI::App* localize_cmd = oct_cmd->add_subcommand(
+      "localize", "Find the tool: tip and axis in M (paper, \"Tooltip Localization\")");
+  localize_cmd->add_option("eye", localize.eye, "A volume file or a recorded-eye folder")
+      ->required();
+  localize_cmd->add_option("--shaft-diameter", localize.shaft_diameter_mm, "Shaft diameter [mm]")
+      ->required();
+  localize_cmd->add_option("--kind", localize.kind, "anterior or posterior (for a single volume)");
+  localize_cmd->add_option("--volume", localize.volume_index,
+                           "Which volume of a recorded eye (from 0)");
+  localize_cmd->add_option("--png", localize.png, "Folder for pictures of what was found");
+  localize_cmd->add_flag("--json", localize.json, "Machine-readable output");
+
+  SegmentCliOptions segment;
+  CLI::App* segment_cmd =
+      oct_cmd->add_subcommand("segment", "Segment the anatomy surfaces into DIR/<label>.nrrd");
+  segment_cmd->add_option("eye", segment.eye, "A volume file or a recorded-eye folder")->required();
+  segment_cmd->add_option("--kind", segment.kind,
+                          "anterior or posterior (required for a single volume)");
+  segment_cmd->add_option("--volume", segment.volume_index,
+                          "Which volume of a recorded eye (from 0)");
+  segment_cmd->add_option("--out", segment.out, "Output folder")->required();
+  segment_cmd->add_option("--model", segment.model,
+                          "An ONNX model (default: classical graph search)");
+  segment_cmd->add_option("--png", segment.png, "Folder for pictures of what was found");
+  segment_cmd->add_flag("--json", segment.json, "Machine-readable output");
+
   std::vector<std::string> reversed(args.rbegin(), args.rend());
   try {
     app.parse(reversed);
@@ -91,6 +120,8 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
     if (fk_cmd->parsed()) return RunFk(fk, out);
     if (ik_cmd->parsed()) return RunIk(ik, out);
     if (phantom_cmd->parsed()) return RunPhantom(phantom, out, err);
+    if (localize_cmd->parsed()) return RunLocalize(localize, out);
+    if (segment_cmd->parsed()) return RunSegment(segment, out);
     return RunDemo(demo, out);
   } catch (const UsageError& e) {
     err << "sclera: " << e.what() << "\n";

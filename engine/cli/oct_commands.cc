@@ -12,6 +12,9 @@
 #include "engine/cli/parse.h"
 #include "geometry/oct/eye_phantom.h"
 #include "geometry/oct/recorded_eye.h"
+#include "geometry/oct/segmentation.h"
+#include "geometry/oct/tool_localization.h"
+#include "geometry/oct/volume_io.h"
 
 namespace sclera::cli {
 namespace {
@@ -48,7 +51,127 @@ struct Progress {
   }
 };
 
+// The eye and the volume a command works on.
+struct EyeInput {
+  RecordedEye eye;
+  Volume volume;
+};
+
+EyeInput OpenEyeVolume(const std::string& path, const std::string& kind_text, int index) {
+  std::optional<EyeKind> kind;
+  if (!kind_text.empty()) {
+    try {
+      kind = EyeKindFromString(kind_text);
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(std::string("--kind: ") + e.what());
+    }
+  }
+  EyeInput in;
+  try {
+    in.eye = OpenEye(path, kind);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+  if (index < 0 || index >= static_cast<int>(in.eye.volumes.size())) {
+    throw UsageError(fmt::format("--volume: {} is out of range; the eye has {} volume(s)", index,
+                                 in.eye.volumes.size()));
+  }
+  in.volume = LoadVolume(in.eye.volumes[static_cast<std::size_t>(index)].file);
+  return in;
+}
+
+Json Mm(const Eigen::Vector3d& p) { return Json::array({p.x() * 1e3, p.y() * 1e3, p.z() * 1e3}); }
+
 }  // namespace
+
+int RunLocalize(const LocalizeCliOptions& o, std::ostream& out) {
+  if (!(o.shaft_diameter_mm > 0.0) || !std::isfinite(o.shaft_diameter_mm)) {
+    throw UsageError(
+        fmt::format("--shaft-diameter: {} mm is not a positive diameter", o.shaft_diameter_mm));
+  }
+  const EyeInput in = OpenEyeVolume(o.eye, o.kind.empty() ? "posterior" : o.kind, o.volume_index);
+  ToolLocalizationOptions options;
+  options.shaft_radius = 0.5e-3 * o.shaft_diameter_mm;
+  const ToolLocalization r = LocalizeTool(in.volume, options);
+  std::vector<std::filesystem::path> pictures;
+  if (!o.png.empty()) pictures = WriteLocalizationPictures(in.volume, r, o.png);
+  const bool found = r.status == ToolLocalizationStatus::kOk;
+  if (o.json) {
+    Json j;
+    j["status"] = std::string(ToString(r.status));
+    if (found) {
+      j["tip_mm"] = Mm(r.p_M_tip);
+      j["axis"] = Json::array({r.z_M_tool.x(), r.z_M_tool.y(), r.z_M_tool.z()});
+      j["rms_residual_um"] = r.rms_residual * 1e6;
+    }
+    j["frame"] = "M";
+    j["points"] = r.point_count;
+    j["message"] = r.message;
+    if (!pictures.empty()) {
+      Json files = Json::array();
+      for (const auto& f : pictures) files.push_back(f.string());
+      j["pictures"] = files;
+    }
+    out << j.dump() << "\n";
+  } else if (found) {
+    out << fmt::format(
+        "tool tip ({:.4f}, {:.4f}, {:.4f}) mm in M, axis ({:.5f}, {:.5f}, {:.5f}), "
+        "{} points, cylinder residual {:.1f} um\n",
+        r.p_M_tip.x() * 1e3, r.p_M_tip.y() * 1e3, r.p_M_tip.z() * 1e3, r.z_M_tool.x(),
+        r.z_M_tool.y(), r.z_M_tool.z(), r.point_count, r.rms_residual * 1e6);
+  } else {
+    out << fmt::format("no tool found ({}): {}\n", ToString(r.status), r.message);
+  }
+  return found ? kExitOk : kExitUnreachable;
+}
+
+int RunSegment(const SegmentCliOptions& o, std::ostream& out) {
+  const EyeInput in = OpenEyeVolume(o.eye, o.kind, o.volume_index);
+  std::vector<LabelledSurface> surfaces;
+  if (o.model.empty()) {
+    SegmentationOptions options;
+    options.kind = in.eye.kind;
+    options.axial_resolution = in.eye.scanner.axial_resolution;
+    surfaces = SegmentSurfaces(in.volume, options);
+  } else {
+    if (!std::filesystem::exists(o.model))
+      throw UsageError("--model: " + o.model + ": no such file");
+    ModelSegmentationOptions options;
+    options.kind = in.eye.kind;
+    surfaces = SegmentWithModel(in.volume, o.model, options);
+  }
+  const std::vector<std::filesystem::path> files = WriteSegmentation(surfaces, o.out);
+  std::vector<std::filesystem::path> pictures;
+  if (!o.png.empty()) pictures = WriteSegmentationPictures(in.volume, surfaces, o.png);
+  Json list = Json::array();
+  std::string summary;
+  for (std::size_t i = 0; i < surfaces.size(); ++i) {
+    const auto& values = surfaces[i].depth.values;
+    const auto found =
+        std::count_if(values.begin(), values.end(), [](float v) { return !std::isnan(v); });
+    const double fraction = values.empty() ? 0.0 : static_cast<double>(found) / values.size();
+    list.push_back(
+        {{"label", surfaces[i].label}, {"file", files[i].string()}, {"found_fraction", fraction}});
+    summary +=
+        fmt::format("{}{} {:.0f}%", summary.empty() ? "" : ", ", surfaces[i].label, 100 * fraction);
+  }
+  if (o.json) {
+    Json j;
+    j["kind"] = std::string(ToString(in.eye.kind));
+    j["method"] = o.model.empty() ? "graph_search" : "onnx";
+    j["surfaces"] = list;
+    if (!pictures.empty()) {
+      Json p = Json::array();
+      for (const auto& f : pictures) p.push_back(f.string());
+      j["pictures"] = p;
+    }
+    out << j.dump() << "\n";
+  } else {
+    out << fmt::format("{} surfaces written to {} (columns found: {})\n", surfaces.size(), o.out,
+                       summary);
+  }
+  return kExitOk;
+}
 
 int RunPhantom(const PhantomCliOptions& o, std::ostream& out, std::ostream& err) {
   PhantomOptions p;

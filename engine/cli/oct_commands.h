@@ -19,6 +19,35 @@ struct PhantomCliOptions {
   bool json = false;
 };
 
+/// `sclera oct localize` options.
+struct LocalizeCliOptions {
+  std::string eye;       ///< a volume file or a recorded-eye folder
+  std::string kind;      ///< needed for a single volume only
+  int volume_index = 0;  ///< which volume of a recorded eye
+  double shaft_diameter_mm = 0.0;
+  std::string png;  ///< folder for pictures; empty: none
+  bool json = false;
+};
+
+/// `sclera oct segment` options.
+struct SegmentCliOptions {
+  std::string eye;
+  std::string kind;
+  int volume_index = 0;
+  std::string out;
+  std::string model;  ///< ONNX model; empty: the classical graph search
+  std::string png;
+  bool json = false;
+};
+
+/// Finds the tool in a volume (paper, "Tooltip Localization"). Exit 0 found, 3 not found.
+/// @throws UsageError on bad values, VolumeFileError/SchemaError on bad files.
+int RunLocalize(const LocalizeCliOptions& options, std::ostream& out);
+
+/// Segments the anatomy surfaces of a volume into DIR/<label>.nrrd. Exit 0.
+/// @throws UsageError on bad values, VolumeFileError/SchemaError on bad files.
+int RunSegment(const SegmentCliOptions& options, std::ostream& out);
+
 /// Writes a synthetic recorded eye. Returns the exit code.
 /// @throws UsageError on bad values.
 int RunPhantom(const PhantomCliOptions& options, std::ostream& out, std::ostream& err);

@@ -1,0 +1,130 @@
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "geometry/oct/eye_phantom.h"
+#include "geometry/oct/height_map.h"
+#include "geometry/oct/volume.h"
+
+namespace sclera {
+
+/// One anatomy surface found in a volume. `depth` is over the volume's two lateral axes in the
+/// volume's order (origin: the volume's origin, i.e. the lateral grid at sample 0; directions:
+/// the lateral axes' steps in M) and holds, per A-scan, the depth along the A-scan from sample
+/// 0's centre in image units [m] (optical path when the scanner records it), NaN where the
+/// surface is absent, hidden (under the tool's shadow, behind the iris) or not found.
+struct LabelledSurface {
+  std::string label;
+  HeightMap depth;
+};
+
+/// Options of the classical segmentation. Physical sizes are in image units along the A-scan
+/// (what the scanner's depth axis measures) [m].
+struct SegmentationOptions {
+  /// Which surfaces to look for: SurfaceLabels(kind), in that order.
+  EyeKind kind = EyeKind::kPosterior;
+  /// dB spanned by the full range of integer voxels (0…255 or 0…65535): log-compressed
+  /// intensities are turned back into linear ones to place edges to a fraction of a sample.
+  /// Float voxels are taken to be in dB already.
+  double display_range_db = 48.0;
+  /// Axial resolution of the scanner (FWHM) [m]: sets the sub-sample edge fit's window.
+  double axial_resolution = 9.2e-6;
+  /// Lateral half-width over which edge scores are averaged to beat speckle [m].
+  double lateral_smoothing = 50e-6;
+  /// A final 3-tap median along each B-scan (where all three are present) against outliers.
+  bool smooth_result = true;
+  /// Worker threads over B-scans; 0: the machine's cores. Results do not depend on it.
+  int threads = 0;
+};
+
+/// Finds SurfaceLabels(options.kind) in `volume` by graph search (FindBestPath) per B-scan —
+/// the planes spanned by the depth axis and the first lateral axis, one per sample of the
+/// second — on edge-score images in dB, then places each edge to a fraction of a sample at the
+/// linear-intensity step of the profiles averaged along the found path (Chiu et al. 2010's
+/// approach with a max-jump constraint; surfaces found in order, each in a band relative to the
+/// one above it; a column without a convincing edge is left NaN, which is what happens under a
+/// tool's shadow and behind the iris). Works for any axis order and voxel type.
+///
+/// Posterior: ilm (dark vitreous → bright nerve-fibre layer); rpe (inner boundary of the
+/// RPE band, the deepest dark-to-bright step of the outer retina, told from the ellipsoid zone
+/// above it by the brightness of what lies beneath: RPE and choroid vs the dark outer segments).
+/// Anterior: cornea_anterior (air → epithelium); cornea_posterior (endothelium → aqueous);
+/// iris_anterior (aqueous → iris, whose signal dies out within its thickness);
+/// lens_anterior (aqueous → capsule, followed by the lens' persistent signal); iris_posterior
+/// (only where a clear step is seen, which the iris' own shadow usually prevents);
+/// lens_posterior (capsule → vitreous, deep below the anterior capsule).
+/// @returns one LabelledSurface per label, in SurfaceLabels order.
+/// @throws std::invalid_argument for an empty volume, fewer than 8 samples along the depth
+///         axis, or options out of range (display range, resolution, smoothing ≤ 0; threads < 0).
+[[nodiscard]] std::vector<LabelledSurface> SegmentSurfaces(const Volume& volume,
+                                                           const SegmentationOptions& options);
+
+/// Options of the learned-model segmentation (see SegmentWithModel for the contract).
+struct ModelSegmentationOptions {
+  /// Surface label of each output channel, in depth order. Empty: SurfaceLabels(kind).
+  std::vector<std::string> labels;
+  EyeKind kind = EyeKind::kPosterior;
+  /// A column's surface is kept where the path's probability there is at least this.
+  double min_probability = 0.5;
+  /// Largest slope of a surface in image depth per lateral distance (sets the max jump).
+  double max_slope = 2.0;
+  /// B-scans per forward pass (the input's N).
+  int batch = 4;
+  /// dB spanned by the integer voxel range, to scale float (dB) voxels alike.
+  double display_range_db = 48.0;
+};
+
+/// Segments `volume` with a learned model in ONNX format run through OpenCV's dnn module.
+///
+/// Contract. Input: one float32 tensor N × 1 × H × W — N B-scans (consecutive samples along
+/// the second lateral axis), H = samples along the depth axis (row 0 = sample 0), W = A-scans
+/// along the first lateral axis; intensities in [0, 1]: uint8 / 255, uint16 / 65535, float (dB)
+/// as (v − floor) / display_range_db clamped to [0, 1] with floor the volume's 1st percentile.
+/// The model must accept any N, H, W it is given (or exactly the volume's H and W). Output:
+/// one float32 tensor N × L × H × W, L = labels.size(): channel c is the probability that
+/// surface c passes through row h of column w. Decoding: per B-scan and channel, in channel
+/// order, the best path (FindBestPath) through p − min_probability with a max jump from
+/// max_slope, each channel searched below the previous channel's row in that column where that
+/// one was found; the row is refined by a parabola through the probabilities at h − 1, h, h + 1.
+/// Depths as SegmentSurfaces.
+/// @throws std::invalid_argument for an empty volume or bad options;
+/// @throws std::runtime_error when the model cannot be read or its output is not N × L × H × W
+///         (the message names the file and the shape).
+[[nodiscard]] std::vector<LabelledSurface> SegmentWithModel(
+    const Volume& volume, const std::filesystem::path& model,
+    const ModelSegmentationOptions& options);
+
+/// Writes each surface to DIR/<label>.nrrd (a 2-D float NRRD in mm, via WriteHeightMapNrrd),
+/// creating DIR. @returns the files written.
+/// @throws std::invalid_argument for an empty label or one with characters other than
+///         letters, digits, '_' or '-', or two surfaces with one label.
+/// @throws VolumeFileError when a file cannot be written.
+std::vector<std::filesystem::path> WriteSegmentation(const std::vector<LabelledSurface>& surfaces,
+                                                     const std::filesystem::path& dir);
+
+/// What WriteSegmentationPictures draws.
+struct SegmentationPictureOptions {
+  /// B-scans to draw (indices along the second lateral axis); empty: 3 evenly spaced.
+  std::vector<std::int64_t> bscans;
+  /// Reference surfaces (e.g. a phantom's truth) drawn as dotted lines in the colour of the
+  /// found surface with the same label.
+  std::vector<LabelledSurface> truth;
+  /// Label of the surface whose depth is drawn en face; empty: the first found anywhere.
+  std::string enface_label;
+};
+
+/// Pictures for people: DIR/bscan_<j>.png (B-scan j, each found surface drawn in its own
+/// colour with a legend, the truth dotted when given), DIR/enface_depth.png (depth map of one
+/// surface, colour-coded, NaN grey, range in mm written on it), DIR/enface_thickness.png (ILM →
+/// RPE or corneal thickness, when both surfaces exist) and DIR/enface_mip.png (maximum
+/// intensity along the A-scans). Creates DIR. @returns the files written.
+/// @throws std::invalid_argument for an empty volume, a B-scan index out of range, or surfaces
+///         whose grid is not the volume's lateral grid.
+/// @throws std::runtime_error when a file cannot be written.
+std::vector<std::filesystem::path> WriteSegmentationPictures(
+    const Volume& volume, const std::vector<LabelledSurface>& surfaces,
+    const std::filesystem::path& dir, const SegmentationPictureOptions& options = {});
+
+}  // namespace sclera

@@ -1,0 +1,1019 @@
+#include "geometry/oct/tool_localization.h"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <cstdio>
+#include <limits>
+#include <numbers>
+#include <stdexcept>
+#include <string>
+#include <type_traits>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
+
+namespace sclera {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// The volume's axes as the localizer walks them: A-scans along `depth` (toward +z_M, deeper),
+// over the lateral grid (a, b).
+struct Grid {
+  int depth = 0;
+  std::array<int, 2> lateral = {1, 2};
+  std::int64_t nd = 0, na = 0, nb = 0;
+  std::ptrdiff_t sd = 0, sa = 0, sb = 0;  // strides in voxels
+  double dd = 0.0;                        // depth spacing [m]
+};
+
+Grid MakeGrid(const Volume& volume) {
+  Grid g;
+  g.depth = volume.depth_axis();
+  g.lateral = volume.lateral_axes();
+  const std::array<std::ptrdiff_t, 3> stride = {
+      1, static_cast<std::ptrdiff_t>(volume.size(0)),
+      static_cast<std::ptrdiff_t>(volume.size(0) * volume.size(1))};
+  g.nd = volume.size(g.depth);
+  g.na = volume.size(g.lateral[0]);
+  g.nb = volume.size(g.lateral[1]);
+  g.sd = stride[g.depth];
+  g.sa = stride[g.lateral[0]];
+  g.sb = stride[g.lateral[1]];
+  g.dd = volume.spacing(g.depth);
+  return g;
+}
+
+// Index of sample k of A-scan (ia, ib) as a volume index.
+Eigen::Vector3d VolumeIndex(const Grid& g, double ia, double ib, double k) {
+  Eigen::Vector3d index;
+  index[g.depth] = k;
+  index[g.lateral[0]] = ia;
+  index[g.lateral[1]] = ib;
+  return index;
+}
+
+// Hands each lateral row ib of A-scans to `body(ib, base, column_stride)`: A-scan ia of the row
+// is base[ia * column_stride + k], k = 0 … nd − 1. A-scans stored with depth fastest are read
+// in place; other layouts are gathered row by row, in memory order.
+template <typename T, typename Body>
+void ForEachRow(const Volume& volume, const Grid& g, const Body& body) {
+  const T* data = volume.voxels<T>().data();
+  if (g.sd == 1) {
+    for (std::int64_t ib = 0; ib < g.nb; ++ib) body(ib, data + ib * g.sb, g.sa);
+    return;
+  }
+  std::vector<T> row(static_cast<std::size_t>(g.na * g.nd));
+  for (std::int64_t ib = 0; ib < g.nb; ++ib) {
+    const T* base = data + ib * g.sb;
+    const auto put = [&](std::int64_t ia, std::int64_t k) {
+      row[static_cast<std::size_t>(ia * g.nd + k)] = base[ia * g.sa + k * g.sd];
+    };
+    if (std::abs(g.sa) < std::abs(g.sd)) {
+      for (std::int64_t k = 0; k < g.nd; ++k) {
+        for (std::int64_t ia = 0; ia < g.na; ++ia) put(ia, k);
+      }
+    } else {
+      for (std::int64_t ia = 0; ia < g.na; ++ia) {
+        for (std::int64_t k = 0; k < g.nd; ++k) put(ia, k);
+      }
+    }
+    body(ib, row.data(), static_cast<std::ptrdiff_t>(g.nd));
+  }
+}
+
+// Intensity levels of a volume, in voxel units.
+struct Levels {
+  double background = 0.0;  // 25th percentile of the voxels: the noise floor of fluid and shadow
+  double bright = 0.0;      // 99th percentile of the A-scans' maxima
+  double threshold = 0.0;   // a surface sample of the tool is at least this bright
+  double lit = 0.0;         // a sample brighter than this is not in a shadow
+  double faint = 0.0;       // no sample in a total shadow is as bright as this
+  double fit_floor = 0.0;   // samples above this enter the sub-voxel peak fit
+  double saturation = std::numeric_limits<double>::infinity();  // clipped samples
+};
+
+double Quantile(std::vector<double>* values, double q) {
+  if (values->empty()) return kNaN;
+  const auto n = static_cast<std::ptrdiff_t>(values->size());
+  const auto k = std::clamp<std::ptrdiff_t>(static_cast<std::ptrdiff_t>(q * (n - 1)), 0, n - 1);
+  std::nth_element(values->begin(), values->begin() + k, values->end());
+  return (*values)[static_cast<std::size_t>(k)];
+}
+
+template <typename T>
+Levels MeasureLevels(const Volume& volume, const Grid& g, const ToolLocalizationOptions& options) {
+  std::vector<double> maxima;
+  maxima.reserve(static_cast<std::size_t>(g.na * g.nb));
+  std::vector<double> sample;
+  // About a million voxels for the background: whole A-scans, spread over the grid.
+  const std::int64_t every = std::max<std::int64_t>(1, g.na * g.nb * g.nd / 1'000'000);
+  std::int64_t column = 0;
+  ForEachRow<T>(volume, g, [&](std::int64_t, const T* base, std::ptrdiff_t column_stride) {
+    for (std::int64_t ia = 0; ia < g.na; ++ia, ++column) {
+      const T* a = base + ia * column_stride;
+      T m = a[0];
+      for (std::int64_t k = 1; k < g.nd; ++k) m = std::max(m, a[k]);
+      maxima.push_back(static_cast<double>(m));
+      if (column % every == 0) {
+        for (std::int64_t k = 0; k < g.nd; ++k) sample.push_back(static_cast<double>(a[k]));
+      }
+    }
+  });
+  Levels levels;
+  levels.background = Quantile(&sample, 0.25);
+  levels.bright = Quantile(&maxima, 0.99);
+  const double height = levels.bright - levels.background;
+  levels.threshold = levels.background + options.threshold_fraction * height;
+  levels.lit = levels.background + 0.2 * (levels.threshold - levels.background);
+  levels.faint = levels.background + 0.5 * (levels.threshold - levels.background);
+  levels.fit_floor = levels.background + 0.25 * height;
+  if constexpr (std::is_integral_v<T>) {
+    levels.saturation = static_cast<double>(std::numeric_limits<T>::max());
+  }
+  return levels;
+}
+
+// The specular surface found in one A-scan.
+struct SurfaceSample {
+  double k = kNaN;            // sub-sample depth index
+  double amplitude = kNaN;    // fitted peak value [voxel units]
+  bool total_shadow = false;  // nothing bright beneath, down to the bottom of the depth range
+};
+
+// Sub-sample peak of a bright run: least-squares parabola through the unclipped samples around
+// the peak. Scanners display log-compressed amplitude, in which a Gaussian point-spread function
+// is exactly a parabola; clipped (saturated) and floor samples are left out.
+template <typename T>
+SurfaceSample FitPeak(const T* a, std::int64_t nd, std::int64_t peak, const Levels& levels,
+                      std::int64_t half_window) {
+  std::int64_t last = peak;  // the plateau of equal maxima
+  while (last + 1 < nd && a[last + 1] == a[peak]) ++last;
+  const double centre = 0.5 * static_cast<double>(peak + last);
+  std::int64_t lo = peak, hi = last;
+  // The main lobe only: outward while the samples fall, stay above the floor and within the
+  // half window (side lobes of neighbouring A-scans lie beyond a dip).
+  while (lo - 1 >= 0 && peak - (lo - 1) <= half_window && a[lo - 1] <= a[lo] &&
+         static_cast<double>(a[lo - 1]) > levels.fit_floor) {
+    --lo;
+  }
+  while (hi + 1 < nd && (hi + 1) - last <= half_window && a[hi + 1] <= a[hi] &&
+         static_cast<double>(a[hi + 1]) > levels.fit_floor) {
+    ++hi;
+  }
+  Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d atb = Eigen::Vector3d::Zero();
+  int used = 0, below = 0, above = 0;
+  for (std::int64_t k = lo; k <= hi; ++k) {
+    const double v = static_cast<double>(a[k]);
+    if (v >= levels.saturation) continue;
+    const double x = static_cast<double>(k) - centre;
+    const Eigen::Vector3d row(1.0, x, x * x);
+    ata += row * row.transpose();
+    atb += row * v;
+    ++used;
+    below += x < 0.0;
+    above += x > 0.0;
+  }
+  SurfaceSample s;
+  s.k = centre;
+  s.amplitude = static_cast<double>(a[peak]);
+  if (used >= 3 && below >= 1 && above >= 1) {
+    const Eigen::Vector3d c = ata.ldlt().solve(atb);
+    if (c[2] < 0.0) {
+      const double x = -c[1] / (2.0 * c[2]);
+      if (std::abs(x) <= 0.5 * static_cast<double>(last - peak) + 1.0) {
+        s.k = centre + x;
+        s.amplitude = c[0] - c[1] * c[1] / (4.0 * c[2]);
+      }
+    }
+  }
+  return s;
+}
+
+// The tool's surface in one A-scan, or NaN. A metal tool is opaque: beneath it all is dark,
+// tissue included, while the bright tissue layers have tissue beneath them (the ILM the retina,
+// the RPE the choroid, the iris its own tail). A candidate is a cluster of bright samples —
+// a run at or above the threshold, extended by the runs that start within `gap` of its end (on
+// a steep surface the lateral point-spread function brings the neighbouring A-scans' returns
+// into this one as side lobes a few samples above and below its own, brightest, one) — no
+// longer than `max_extent` (longer is a tissue layer: the cornea between air and aqueous), with
+// at most `max_lit_fraction` of the `length` samples beneath it lit. The surface is the deepest
+// candidate (the tool shadows all beneath it, so tissue candidates in its A-scans lie above
+// it); it is in total shadow when nothing beneath it down to the bottom of the range is as
+// bright as half the threshold (but two outliers). The tool's edges see the tissue beside the
+// shadow through the point-spread function and are not in total shadow; a thin layer over fluid
+// (the corneal endothelium over the anterior chamber) has the iris or lens beneath.
+template <typename T>
+SurfaceSample FindSurface(const T* a, const Grid& g, const Levels& levels, std::int64_t gap,
+                          std::int64_t length, std::int64_t max_extent, double max_lit_fraction,
+                          std::int64_t half_window) {
+  const auto bright = [&](std::int64_t k) { return static_cast<double>(a[k]) >= levels.threshold; };
+  // Whether the `length` samples from `begin` are dark; a window cut short by the bottom of the
+  // depth range is not judged.
+  const auto dark = [&](std::int64_t begin, std::int64_t count) {
+    if (begin < 0 || begin + count > g.nd) return false;
+    std::int64_t lit = 0;
+    for (std::int64_t j = begin; j < begin + count; ++j) {
+      lit += static_cast<double>(a[j]) > levels.lit;
+    }
+    return static_cast<double>(lit) <= max_lit_fraction * static_cast<double>(count);
+  };
+  const auto total = [&](std::int64_t begin) {
+    constexpr std::int64_t kAllowed = 2;
+    std::int64_t strong = 0;
+    for (std::int64_t j = begin; j < g.nd && strong <= kAllowed; ++j) {
+      strong += static_cast<double>(a[j]) >= levels.faint;
+    }
+    return strong <= kAllowed;
+  };
+  std::int64_t deepest = -1, deepest_below = 0;
+  std::int64_t k = 0;
+  while (k < g.nd) {
+    if (!bright(k)) {
+      ++k;
+      continue;
+    }
+    const std::int64_t first = k;
+    std::int64_t peak = k;
+    std::int64_t end = k + 1;  // one past the cluster's last bright sample
+    for (std::int64_t j = k; j < g.nd && j < end + gap; ++j) {
+      if (!bright(j)) continue;
+      end = j + 1;
+      if (a[j] > a[peak]) peak = j;
+    }
+    k = end;
+    // The shadow is judged from a gap below the peak and half a gap below the last lobe.
+    const std::int64_t below = std::max(peak + gap, end + std::max<std::int64_t>(1, gap / 2));
+    if (end - first <= max_extent && dark(below, length)) {
+      deepest = peak;
+      deepest_below = below;
+    }
+  }
+  if (deepest < 0) return {};
+  SurfaceSample s = FitPeak(a, g.nd, deepest, levels, half_window);
+  s.total_shadow = total(deepest_below);
+  return s;
+}
+
+// The lateral grid's surface samples and their connected components.
+struct SurfaceMap {
+  std::int64_t na = 0, nb = 0;
+  std::vector<SurfaceSample> samples;  // ia fastest; k NaN where none
+  [[nodiscard]] const SurfaceSample& at(std::int64_t ia, std::int64_t ib) const {
+    return samples[static_cast<std::size_t>(ia + na * ib)];
+  }
+};
+
+template <typename T>
+SurfaceMap MapSurfaces(const Volume& volume, const Grid& g, const Levels& levels,
+                       const ToolLocalizationOptions& options) {
+  SurfaceMap map;
+  map.na = g.na;
+  map.nb = g.nb;
+  map.samples.resize(static_cast<std::size_t>(g.na * g.nb));
+  const auto samples_of = [&](double length) {
+    return std::max<std::int64_t>(1, std::llround(length / g.dd));
+  };
+  const std::int64_t gap = samples_of(options.shadow_gap);
+  const std::int64_t length = samples_of(options.shadow_length);
+  const std::int64_t half_window = std::max<std::int64_t>(2, samples_of(20e-6));
+  const std::int64_t max_extent = samples_of(options.max_surface_extent);
+  ForEachRow<T>(volume, g, [&](std::int64_t ib, const T* base, std::ptrdiff_t column_stride) {
+    for (std::int64_t ia = 0; ia < g.na; ++ia) {
+      map.samples[static_cast<std::size_t>(ia + g.na * ib)] =
+          FindSurface(base + ia * column_stride, g, levels, gap, length, max_extent,
+                      options.max_lit_fraction, half_window);
+    }
+  });
+  return map;
+}
+
+// The tool's A-scans: the largest 8-connected set of A-scans whose surface is in total shadow
+// (neighbours differing in depth by at most `max_step` samples) and that is `narrow` (no wider
+// than the tool: a tissue layer over fluid is in total shadow where nothing lies beneath it in
+// range, over a wide area), grown by `rim` rings of neighbouring A-scans with any surface (the
+// edges, where the point-spread function brings in the tissue beside the shadow). Returns the
+// lateral indices (ia, ib).
+template <typename Narrow>
+std::vector<std::array<std::int64_t, 2>> ToolComponent(const SurfaceMap& map, double max_step,
+                                                       int rim, const Narrow& narrow) {
+  std::vector<int> label(map.samples.size(), -1);
+  std::vector<std::array<std::int64_t, 2>> best, current, stack;
+  const auto has = [&](std::int64_t a, std::int64_t b) {
+    return a >= 0 && b >= 0 && a < map.na && b < map.nb && !std::isnan(map.at(a, b).k);
+  };
+  const auto index = [&](std::int64_t a, std::int64_t b) {
+    return static_cast<std::size_t>(a + map.na * b);
+  };
+  const auto core = [&](std::int64_t a, std::int64_t b) {
+    return has(a, b) && map.at(a, b).total_shadow;
+  };
+  int next = 0;
+  for (std::int64_t ib = 0; ib < map.nb; ++ib) {
+    for (std::int64_t ia = 0; ia < map.na; ++ia) {
+      if (label[index(ia, ib)] >= 0 || !core(ia, ib)) continue;
+      current.clear();
+      stack.assign(1, {ia, ib});
+      label[index(ia, ib)] = next;
+      while (!stack.empty()) {
+        const auto [ca, cb] = stack.back();
+        stack.pop_back();
+        current.push_back({ca, cb});
+        for (std::int64_t db = -1; db <= 1; ++db) {
+          for (std::int64_t da = -1; da <= 1; ++da) {
+            const std::int64_t na = ca + da, nb = cb + db;
+            if (!core(na, nb) || label[index(na, nb)] >= 0) continue;
+            if (std::abs(map.at(na, nb).k - map.at(ca, cb).k) > max_step) continue;
+            label[index(na, nb)] = next;
+            stack.push_back({na, nb});
+          }
+        }
+      }
+      ++next;
+      if (current.size() > best.size() && narrow(current)) best.swap(current);
+    }
+  }
+  // Grow the rim; `label` −2 marks members.
+  for (const auto& [a, b] : best) label[index(a, b)] = -2;
+  std::vector<std::array<std::int64_t, 2>> ring = best, grown;
+  for (int step = 0; step < rim; ++step) {
+    grown.clear();
+    for (const auto& [ca, cb] : ring) {
+      for (std::int64_t db = -1; db <= 1; ++db) {
+        for (std::int64_t da = -1; da <= 1; ++da) {
+          const std::int64_t na = ca + da, nb = cb + db;
+          if (!has(na, nb) || label[index(na, nb)] == -2) continue;
+          if (std::abs(map.at(na, nb).k - map.at(ca, cb).k) > max_step) continue;
+          label[index(na, nb)] = -2;
+          grown.push_back({na, nb});
+        }
+      }
+    }
+    best.insert(best.end(), grown.begin(), grown.end());
+    ring.swap(grown);
+  }
+  return best;
+}
+
+// Unit vectors e1, e2 completing z to a right-handed orthonormal basis.
+void Complete(const Eigen::Vector3d& z, Eigen::Vector3d* e1, Eigen::Vector3d* e2) {
+  const Eigen::Vector3d helper =
+      std::abs(z.x()) < 0.6 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+  *e1 = (helper - helper.dot(z) * z).normalized();
+  *e2 = z.cross(*e1);
+}
+
+double CylinderCost(const std::vector<Eigen::Vector3d>& p, const Eigen::Vector3d& c,
+                    const Eigen::Vector3d& a, double radius) {
+  double cost = 0.0;
+  for (const Eigen::Vector3d& q : p) {
+    const Eigen::Vector3d w = q - c;
+    const double r = (w - w.dot(a) * a).norm() - radius;
+    cost += r * r;
+  }
+  return cost;
+}
+
+struct Cylinder {
+  Eigen::Vector3d c, a;
+};
+
+// Distance of p from the cylinder's surface (signed: outside positive) [m].
+double Residual(const Cylinder& cyl, const Eigen::Vector3d& p, double radius) {
+  const Eigen::Vector3d w = p - cyl.c;
+  return (w - w.dot(cyl.a) * cyl.a).norm() - radius;
+}
+
+// Where the line p + t·dir (the A-scan through p) first meets the cylinder coming from −dir.
+bool IntersectCylinder(const Cylinder& cyl, double radius, const Eigen::Vector3d& p,
+                       const Eigen::Vector3d& dir, Eigen::Vector3d* q) {
+  const Eigen::Vector3d w = p - cyl.c;
+  const Eigen::Vector3d d_perp = dir - dir.dot(cyl.a) * cyl.a;
+  const Eigen::Vector3d w_perp = w - w.dot(cyl.a) * cyl.a;
+  const double A = d_perp.squaredNorm(), B = 2.0 * d_perp.dot(w_perp),
+               C = w_perp.squaredNorm() - radius * radius;
+  const double disc = B * B - 4.0 * A * C;
+  if (!(A > 0.0) || disc < 0.0) return false;
+  *q = p + (-B - std::sqrt(disc)) / (2.0 * A) * dir;
+  return true;
+}
+
+// Angle of p about the axis from the beam-facing generator (the one toward −z_M), signed by
+// the side [rad].
+double SignedArcAngle(const Cylinder& cyl, const Eigen::Vector3d& p) {
+  Eigen::Vector3d up = -Eigen::Vector3d::UnitZ();
+  up -= up.dot(cyl.a) * cyl.a;
+  const Eigen::Vector3d w = p - cyl.c;
+  const Eigen::Vector3d radial = w - w.dot(cyl.a) * cyl.a;
+  if (up.norm() < 1e-9 || radial.norm() == 0.0) return 0.0;
+  up.normalize();
+  return std::atan2(up.cross(radial).dot(cyl.a), up.dot(radial));
+}
+
+double DecibelsPerUnit(VoxelType type, double option) {
+  if (option > 0.0) return option;
+  switch (type) {
+    case VoxelType::kUInt8:
+      return 48.0 / 255.0;
+    case VoxelType::kUInt16:
+      return 48.0 / 65535.0;
+    case VoxelType::kFloat32:
+      return 1.0;
+  }
+  return 1.0;
+}
+
+// Weights of the points near the end: 1 where the specular amplitude is at least half of the
+// shaft's at the same angle about the axis and axial position (a model quadratic in the angle —
+// the facing — and linear along the axis — the roll-off — fitted on the points behind the rim's
+// blur), 0 elsewhere. The lateral point-spread function spreads the rim's return over A-scans
+// beyond the tip; the half-amplitude contour of a blurred edge is the edge, whether the
+// neighbouring A-scans' returns merge (shallow shaft) or stay apart in depth (steep shaft).
+// False when too few points support the model.
+bool AmplitudeWeights(const std::vector<double>& s, const std::vector<double>& arc,
+                      const std::vector<double>& amplitude, double end, double window,
+                      double db_per_unit, std::vector<double>* weights) {
+  constexpr double kRimBlur = 40e-6;  // a few lateral point-spread widths [m]
+  constexpr double kHalfAmplitudeDb = -6.02;
+  Eigen::Matrix4d ata = Eigen::Matrix4d::Zero();
+  Eigen::Vector4d atb = Eigen::Vector4d::Zero();
+  int used = 0;
+  const auto row = [&](std::size_t i) {
+    return Eigen::Vector4d(1.0, arc[i], arc[i] * arc[i], (s[i] - end) / window);
+  };
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    if (s[i] < end - 2.0 * window || s[i] > end - kRimBlur || !std::isfinite(amplitude[i])) {
+      continue;
+    }
+    const Eigen::Vector4d x = row(i);
+    ata += x * x.transpose();
+    atb += x * amplitude[i];
+    ++used;
+  }
+  if (used < 20) return false;
+  const Eigen::Vector4d c = ata.ldlt().solve(atb);
+  if (!c.allFinite()) return false;
+  weights->resize(s.size());
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    const double excess_db = (amplitude[i] - row(i).dot(c)) * db_per_unit;
+    (*weights)[i] = excess_db >= kHalfAmplitudeDb ? 1.0 : 0.0;
+  }
+  return true;
+}
+
+}  // namespace
+
+std::string_view ToString(ToolLocalizationStatus status) {
+  switch (status) {
+    case ToolLocalizationStatus::kOk:
+      return "ok";
+    case ToolLocalizationStatus::kNoTool:
+      return "no_tool";
+    case ToolLocalizationStatus::kTooFewPoints:
+      return "too_few_points";
+    case ToolLocalizationStatus::kDegenerateFit:
+      return "degenerate_fit";
+    case ToolLocalizationStatus::kTipNotVisible:
+      return "tip_not_visible";
+  }
+  return "unknown";
+}
+
+LineFit FitLineByPca(const std::vector<Eigen::Vector3d>& p_M_points) {
+  if (p_M_points.size() < 2) {
+    throw std::invalid_argument("FitLineByPca: " + std::to_string(p_M_points.size()) +
+                                " points given, expected at least 2");
+  }
+  LineFit fit;
+  for (const Eigen::Vector3d& p : p_M_points) fit.p_M_centroid += p;
+  fit.p_M_centroid /= static_cast<double>(p_M_points.size());
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
+  for (const Eigen::Vector3d& p : p_M_points) {
+    const Eigen::Vector3d d = p - fit.p_M_centroid;
+    covariance += d * d.transpose();
+  }
+  covariance /= static_cast<double>(p_M_points.size());
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eigen(covariance);
+  // Eigen sorts eigenvalues in increasing order.
+  fit.direction_M = eigen.eigenvectors().col(2).normalized();
+  fit.variances = eigen.eigenvalues().reverse();
+  return fit;
+}
+
+CylinderFit FitCylinderOfKnownRadius(const std::vector<Eigen::Vector3d>& p_M_points,
+                                     const Eigen::Vector3d& p_M_start,
+                                     const Eigen::Vector3d& z_M_start, double radius,
+                                     int max_iterations) {
+  if (!(radius > 0.0) || !std::isfinite(radius)) {
+    throw std::invalid_argument("FitCylinderOfKnownRadius: radius " + std::to_string(radius) +
+                                " m, expected a positive finite value");
+  }
+  if (p_M_points.size() < 5) {
+    throw std::invalid_argument("FitCylinderOfKnownRadius: " + std::to_string(p_M_points.size()) +
+                                " points given, expected at least 5");
+  }
+  if (!(z_M_start.norm() > 0.0)) {
+    throw std::invalid_argument("FitCylinderOfKnownRadius: zero start direction");
+  }
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& p : p_M_points) centroid += p;
+  centroid /= static_cast<double>(p_M_points.size());
+
+  CylinderFit fit;
+  Eigen::Vector3d a = z_M_start.normalized();
+  // Keep the line's reference point at the cloud's centroid's foot: the axial coordinates of
+  // the points are then centred and the normal equations well conditioned.
+  const auto foot = [&](const Eigen::Vector3d& c, const Eigen::Vector3d& dir) {
+    return Eigen::Vector3d(c + (centroid - c).dot(dir) * dir);
+  };
+  Eigen::Vector3d c = foot(p_M_start, a);
+  double cost = CylinderCost(p_M_points, c, a, radius);
+  double lambda = 1e-4;
+  Eigen::Vector3d e1, e2;
+  for (fit.iterations = 0; fit.iterations < max_iterations; ++fit.iterations) {
+    Complete(a, &e1, &e2);
+    // Parameters: direction a + α e1 + β e2 (normalized), centre c + u e1 + v e2.
+    Eigen::Matrix4d jtj = Eigen::Matrix4d::Zero();
+    Eigen::Vector4d jtr = Eigen::Vector4d::Zero();
+    for (const Eigen::Vector3d& p : p_M_points) {
+      const Eigen::Vector3d w = p - c;
+      const double s = w.dot(a);
+      const Eigen::Vector3d d = w - s * a;
+      const double rho = d.norm();
+      if (rho == 0.0) continue;
+      const Eigen::Vector3d n = d / rho;
+      const double n1 = n.dot(e1), n2 = n.dot(e2);
+      const Eigen::Vector4d j(-s * n1, -s * n2, -n1, -n2);
+      jtj += j * j.transpose();
+      jtr += j * (rho - radius);
+    }
+    bool accepted = false;
+    Eigen::Vector4d step = Eigen::Vector4d::Zero();
+    for (int attempt = 0; attempt < 30 && !accepted; ++attempt) {
+      Eigen::Matrix4d damped = jtj;
+      damped.diagonal() *= 1.0 + lambda;
+      damped.diagonal().array() += 1e-300;
+      step = -damped.ldlt().solve(jtr);
+      if (!step.allFinite()) break;
+      const Eigen::Vector3d a_new = (a + step[0] * e1 + step[1] * e2).normalized();
+      const Eigen::Vector3d c_new = foot(c + step[2] * e1 + step[3] * e2, a_new);
+      const double cost_new = CylinderCost(p_M_points, c_new, a_new, radius);
+      if (cost_new <= cost) {
+        a = a_new;
+        c = c_new;
+        const double decrease = cost - cost_new;
+        cost = cost_new;
+        lambda = std::max(lambda * 0.1, 1e-12);
+        accepted = true;
+        if (decrease <= 1e-14 * cost + 1e-40) fit.converged = true;
+      } else {
+        lambda *= 10.0;
+      }
+    }
+    const double angle_step = std::hypot(step[0], step[1]);
+    const double position_step = std::hypot(step[2], step[3]);
+    if (!accepted) {
+      // No decrease possible: at the minimum to machine precision (or stuck).
+      fit.converged = angle_step < 1e-9 && position_step < 1e-9 * radius;
+      if (!fit.converged) fit.converged = cost <= 1e-24 * static_cast<double>(p_M_points.size());
+      break;
+    }
+    if (fit.converged || (angle_step < 1e-13 && position_step < 1e-13 * radius)) {
+      fit.converged = true;
+      break;
+    }
+  }
+  fit.p_M_axis = c;
+  fit.z_M_axis = a;
+  fit.rms_residual = std::sqrt(cost / static_cast<double>(p_M_points.size()));
+  return fit;
+}
+
+double CumulativePercentageEnd(std::vector<double> s, double window,
+                               const std::vector<double>& weights) {
+  if (!(window > 0.0)) {
+    throw std::invalid_argument("CumulativePercentageEnd: window " + std::to_string(window) +
+                                " m, expected a positive length");
+  }
+  if (!weights.empty() && weights.size() != s.size()) {
+    throw std::invalid_argument("CumulativePercentageEnd: " + std::to_string(weights.size()) +
+                                " weights for " + std::to_string(s.size()) + " coordinates");
+  }
+  std::vector<std::pair<double, double>> points;  // (coordinate, weight), sorted
+  points.reserve(s.size());
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    const double w = weights.empty() ? 1.0 : weights[i];
+    if (!(w >= 0.0) || !std::isfinite(w)) {
+      throw std::invalid_argument("CumulativePercentageEnd: weight " + std::to_string(w) + " at " +
+                                  std::to_string(i) + ", expected finite and ≥ 0");
+    }
+    if (std::isfinite(s[i]) && w > 0.0) points.emplace_back(s[i], w);
+  }
+  if (points.size() < 3) return kNaN;
+  std::sort(points.begin(), points.end());
+  double end = points.back().first;
+  for (int iteration = 0; iteration < 50; ++iteration) {
+    const auto first =
+        std::lower_bound(points.begin(), points.end(), std::make_pair(end - window, -1.0));
+    const auto count = static_cast<std::ptrdiff_t>(points.end() - first);
+    if (count < 3) return kNaN;
+    double total = 0.0;
+    for (auto it = first; it != points.end(); ++it) total += it->second;
+    // Cumulative percentage of each point at the middle of its own share, (Σ before + w/2)/Σ:
+    // for equal weights the mid-rank plotting position (j + ½)/n, exact for points spread
+    // evenly over the window. Fit the coordinate as a line in the percentage (weighted by the
+    // points' shares) and read it at 100 %.
+    double sw = 0.0, sp = 0.0, spp = 0.0, ss = 0.0, sps = 0.0, before = 0.0;
+    for (auto it = first; it != points.end(); ++it) {
+      const double w = it->second;
+      const double p = (before + 0.5 * w) / total;
+      before += w;
+      sw += w;
+      sp += w * p;
+      spp += w * p * p;
+      ss += w * it->first;
+      sps += w * p * it->first;
+    }
+    const double slope = (sw * sps - sp * ss) / (sw * spp - sp * sp);
+    const double intercept = (ss - slope * sp) / sw;
+    const double next = intercept + slope;
+    if (!std::isfinite(next)) return kNaN;
+    const bool settled = std::abs(next - end) <= 1e-12 * window;
+    end = next;
+    if (settled) break;
+  }
+  return end;
+}
+
+int OrientTowardTip(const std::vector<Eigen::Vector3d>& p_M_points,
+                    const std::vector<bool>& at_boundary, const Eigen::Vector3d& p_M_axis,
+                    const Eigen::Vector3d& z_M_axis) {
+  if (p_M_points.empty() || at_boundary.size() != p_M_points.size()) return 0;
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  std::vector<double> s(p_M_points.size());
+  for (std::size_t i = 0; i < p_M_points.size(); ++i) {
+    s[i] = (p_M_points[i] - p_M_axis).dot(z_M_axis);
+    lo = std::min(lo, s[i]);
+    hi = std::max(hi, s[i]);
+  }
+  // Boundary points in the first and last fifth of the cloud's extent along the axis.
+  const double fifth = 0.2 * (hi - lo);
+  int near_lo = 0, near_hi = 0;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    if (!at_boundary[i]) continue;
+    near_lo += s[i] <= lo + fifth;
+    near_hi += s[i] >= hi - fifth;
+  }
+  if (near_lo > 0 && near_hi == 0) return +1;
+  if (near_hi > 0 && near_lo == 0) return -1;
+  return 0;
+}
+
+namespace {
+
+// The tool cloud with what each point knows of its A-scan.
+struct Cloud {
+  std::vector<Eigen::Vector3d> p_M;
+  std::vector<bool> at_boundary;  // A-scan at a lateral side, or surface at the top or bottom
+  std::vector<bool> usable;       // may enter the fit (not clipped by the depth range)
+  std::vector<bool> core;         // in total shadow (not an edge): the first fit's points
+  std::vector<double> amplitude;  // fitted peak value [voxel units]
+};
+
+// Outcome of the shaft fit: the cylinder and which points it used.
+struct ShaftFit {
+  ToolLocalizationStatus status = ToolLocalizationStatus::kOk;
+  std::string message;
+  Cylinder cyl;
+  std::vector<bool> keep;
+  int count = 0;
+  double rms = 0.0;
+};
+
+// Gauss–Newton cylinder fits from `start` over a tightening selection of the usable points
+// with axial coordinate (along start's axis, from start's point) at most `s_max`: first the
+// `initial` ones, then those near the fitted surface (non-cylindrical features and clutter out) and
+// within the arc about the beam-facing generator (the grazing sides out).
+ShaftFit FitShaft(const Cloud& cloud, const std::vector<bool>& initial, const Cylinder& start,
+                  double s_max, const ToolLocalizationOptions& options) {
+  const double r = options.shaft_radius;
+  ShaftFit out;
+  out.cyl = start;
+  out.keep.assign(cloud.p_M.size(), false);
+  const std::array<double, 5> distances = {
+      std::numeric_limits<double>::infinity(), 8.0 * options.feature_distance,
+      4.0 * options.feature_distance, 2.0 * options.feature_distance, options.feature_distance};
+  std::vector<Eigen::Vector3d> selected;
+  for (std::size_t round = 0; round < distances.size(); ++round) {
+    selected.clear();
+    for (std::size_t i = 0; i < cloud.p_M.size(); ++i) {
+      const Eigen::Vector3d& p = cloud.p_M[i];
+      out.keep[i] =
+          cloud.usable[i] && (p - start.c).dot(start.a) <= s_max &&
+          (round == 0 ? initial[i]
+                      : std::abs(Residual(out.cyl, p, r)) <= distances[round] &&
+                            std::abs(SignedArcAngle(out.cyl, p)) <= options.max_arc_angle);
+      if (out.keep[i]) selected.push_back(p);
+    }
+    if (static_cast<int>(selected.size()) < options.min_points) {
+      out.status = ToolLocalizationStatus::kTooFewPoints;
+      out.count = static_cast<int>(selected.size());
+      out.message = "only " + std::to_string(selected.size()) +
+                    " points lie on the fitted cylinder, fewer than min_points = " +
+                    std::to_string(options.min_points);
+      return out;
+    }
+    const CylinderFit fit =
+        FitCylinderOfKnownRadius(selected, out.cyl.c, out.cyl.a, r, options.max_iterations);
+    // Before the last round the selection still holds clutter, whose large residuals make
+    // Gauss–Newton converge slowly; only the last fit must converge.
+    const bool last = round + 1 == distances.size();
+    if ((last && !fit.converged) || !fit.z_M_axis.allFinite() || !fit.p_M_axis.allFinite()) {
+      out.status = ToolLocalizationStatus::kDegenerateFit;
+      out.message = "the cylinder fit did not converge in " +
+                    std::to_string(options.max_iterations) + " iterations";
+      return out;
+    }
+    // Keep the axis' sense and the axial origin of `start`.
+    const Eigen::Vector3d a = fit.z_M_axis.dot(start.a) >= 0.0 ? fit.z_M_axis : -fit.z_M_axis;
+    out.cyl = {fit.p_M_axis + (start.c - fit.p_M_axis).dot(a) * a, a};
+    out.rms = fit.rms_residual;
+  }
+  out.count = static_cast<int>(selected.size());
+  return out;
+}
+
+// Axial coordinate of the tip from cyl.c along cyl.a by the cumulative-percentage method over
+// the points of the arc near the cylinder, first all, then those at half the shaft's amplitude
+// or more (see AmplitudeWeights). NaN when too few points.
+double EstimateTip(const Cloud& cloud, const Cylinder& cyl, const Eigen::Vector3d& beam,
+                   double db_per_unit, const ToolLocalizationOptions& options) {
+  // Each point is taken where its A-scan meets the fitted cylinder: free of the depth noise,
+  // and the rim of a flat end projects onto the axis at the tip.
+  std::vector<double> s_all, arc_all, amplitude_all;
+  for (std::size_t i = 0; i < cloud.p_M.size(); ++i) {
+    if (!cloud.usable[i]) continue;
+    Eigen::Vector3d q;
+    if (!IntersectCylinder(cyl, options.shaft_radius, cloud.p_M[i], beam, &q)) continue;
+    // Within the feature distance of the cylinder along the A-scan: on a steep shaft the A-scans
+    // beyond the rim show a neighbour's side lobe at the neighbour's depth, not part of the rim.
+    if ((q - cloud.p_M[i]).norm() > options.feature_distance) continue;
+    const double arc = SignedArcAngle(cyl, q);
+    if (std::abs(arc) > options.max_arc_angle) continue;
+    s_all.push_back((q - cyl.c).dot(cyl.a));
+    arc_all.push_back(arc);
+    amplitude_all.push_back(cloud.amplitude[i]);
+  }
+  const double first_end = CumulativePercentageEnd(s_all, options.tip_window);
+  if (!std::isfinite(first_end)) return kNaN;
+  std::vector<double> weights;
+  if (!AmplitudeWeights(s_all, arc_all, amplitude_all, first_end, options.tip_window, db_per_unit,
+                        &weights)) {
+    return first_end;
+  }
+  return CumulativePercentageEnd(s_all, options.tip_window, weights);
+}
+
+template <typename T>
+ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& options) {
+  ToolLocalization out;
+  out.shaft_radius = options.shaft_radius;
+  const Grid g = MakeGrid(volume);
+  const Levels levels = MeasureLevels<T>(volume, g, options);
+  out.threshold = levels.threshold;
+  if (!(levels.bright > levels.background)) {
+    out.status = ToolLocalizationStatus::kNoTool;
+    out.message = "the volume has no bright structure (bright level " +
+                  std::to_string(levels.bright) + " ≤ background " +
+                  std::to_string(levels.background) + ")";
+    return out;
+  }
+
+  // The tool cloud: the largest connected set of A-scans with a shadowed specular surface.
+  const SurfaceMap map = MapSurfaces<T>(volume, g, levels, options);
+  const double max_step = std::max(
+      5.0, 5.0 * std::max(volume.spacing(g.lateral[0]), volume.spacing(g.lateral[1])) / g.dd);
+  // No wider than the tool: the spread across the cloud's principal direction of a strip of
+  // the shaft's width 2r is 2r/√12 ≈ 0.58 r.
+  const auto narrow = [&](const std::vector<std::array<std::int64_t, 2>>& set) {
+    if (set.size() < 3) return true;
+    std::vector<Eigen::Vector3d> p;
+    p.reserve(set.size());
+    for (const auto& [ia, ib] : set) {
+      p.push_back(volume.IndexToM(
+          VolumeIndex(g, static_cast<double>(ia), static_cast<double>(ib), map.at(ia, ib).k)));
+    }
+    return std::sqrt(FitLineByPca(p).variances[1]) <= options.shaft_radius;
+  };
+  const auto members = ToolComponent(map, max_step, 2, narrow);
+  if (members.size() < 5) {
+    out.status = ToolLocalizationStatus::kNoTool;
+    out.message = "no connected specular surface in total shadow beneath (threshold " +
+                  std::to_string(levels.threshold) + ")";
+    return out;
+  }
+  // A surface this close to the top or bottom of the depth range is clipped by it: the shaft
+  // leaving the volume upward. It marks the boundary and stays out of the fit.
+  const double depth_margin = std::max(3.0, 20e-6 / g.dd);
+  Cloud cloud;
+  for (const auto& [ia, ib] : members) {
+    const SurfaceSample& s = map.at(ia, ib);
+    cloud.p_M.push_back(
+        volume.IndexToM(VolumeIndex(g, static_cast<double>(ia), static_cast<double>(ib), s.k)));
+    const bool clipped = s.k <= depth_margin || s.k >= static_cast<double>(g.nd - 1) - depth_margin;
+    cloud.at_boundary.push_back(clipped || ia <= 1 || ib <= 1 || ia >= g.na - 2 || ib >= g.nb - 2);
+    cloud.usable.push_back(!clipped);
+    cloud.core.push_back(s.total_shadow);
+    cloud.amplitude.push_back(s.amplitude);
+  }
+  out.p_M_cloud = cloud.p_M;
+  out.fitted.assign(cloud.p_M.size(), false);
+  out.point_count = static_cast<int>(cloud.p_M.size());
+  if (static_cast<int>(cloud.p_M.size()) < options.min_points) {
+    out.status = ToolLocalizationStatus::kTooFewPoints;
+    out.message = "the tool cloud has " + std::to_string(cloud.p_M.size()) +
+                  " points, fewer than min_points = " + std::to_string(options.min_points);
+    return out;
+  }
+
+  // Initial line by PCA; the points lie on the beam-facing side, so the centerline starts a
+  // fraction of the radius deeper (+z_M), perpendicular to the axis.
+  std::vector<Eigen::Vector3d> interior;
+  for (std::size_t i = 0; i < cloud.p_M.size(); ++i) {
+    if (cloud.core[i] && cloud.usable[i]) interior.push_back(cloud.p_M[i]);
+  }
+  if (static_cast<int>(interior.size()) < options.min_points) {
+    out.status = ToolLocalizationStatus::kTooFewPoints;
+    out.message =
+        "the tool cloud has " + std::to_string(interior.size()) +
+        " points in total shadow, fewer than min_points = " + std::to_string(options.min_points);
+    return out;
+  }
+  // The interior may hold a strip of tissue the shaft touched on its way (the corneal
+  // endothelium, in total shadow where the lens lies beyond the range): the line is fitted to
+  // the closest 60 % of the points, a few times over, which settles on the shaft.
+  LineFit pca = FitLineByPca(interior);
+  {
+    std::vector<double> distance(interior.size());
+    std::vector<Eigen::Vector3d> closest;
+    for (int iteration = 0; iteration < 4; ++iteration) {
+      for (std::size_t i = 0; i < interior.size(); ++i) {
+        const Eigen::Vector3d w = interior[i] - pca.p_M_centroid;
+        distance[i] = (w - w.dot(pca.direction_M) * pca.direction_M).norm();
+      }
+      std::vector<double> sorted = distance;
+      const std::size_t keep = std::max<std::size_t>(static_cast<std::size_t>(options.min_points),
+                                                     interior.size() * 6 / 10);
+      std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(keep - 1),
+                       sorted.end());
+      const double limit = sorted[keep - 1];
+      closest.clear();
+      for (std::size_t i = 0; i < interior.size(); ++i) {
+        if (distance[i] <= limit) closest.push_back(interior[i]);
+      }
+      pca = FitLineByPca(closest);
+    }
+  }
+  if (!(pca.variances[0] > 1.5 * pca.variances[1])) {
+    out.status = ToolLocalizationStatus::kDegenerateFit;
+    out.message = "the tool cloud is not elongated (principal standard deviations " +
+                  std::to_string(std::sqrt(pca.variances[0]) * 1e3) + " and " +
+                  std::to_string(std::sqrt(pca.variances[1]) * 1e3) + " mm)";
+    return out;
+  }
+  const double r = options.shaft_radius;
+  const Eigen::Vector3d down = Eigen::Vector3d::UnitZ() - pca.direction_M.z() * pca.direction_M;
+  Eigen::Vector3d start = pca.p_M_centroid;
+  if (down.norm() > 1e-6) start += 0.7 * r * down.normalized();
+
+  const auto fail = [&](const ShaftFit& fit) {
+    out.status = fit.status;
+    out.message = fit.message;
+    out.point_count = fit.count;
+    return out;
+  };
+  // The first fit: the interior points within two radii of that line.
+  std::vector<bool> initial(cloud.p_M.size());
+  for (std::size_t i = 0; i < cloud.p_M.size(); ++i) {
+    const Eigen::Vector3d w = cloud.p_M[i] - pca.p_M_centroid;
+    initial[i] = cloud.core[i] && cloud.usable[i] &&
+                 (w - w.dot(pca.direction_M) * pca.direction_M).norm() <= 2.0 * r;
+  }
+  ShaftFit shaft = FitShaft(cloud, initial, {start, pca.direction_M},
+                            std::numeric_limits<double>::infinity(), options);
+  if (shaft.status != ToolLocalizationStatus::kOk) return fail(shaft);
+
+  // From the shaft toward the tip: away from the end of the cloud at the volume's boundary.
+  // Only the points on the cylinder count (not tissue the cloud picked up at its edges).
+  std::vector<Eigen::Vector3d> on_shaft;
+  std::vector<bool> on_shaft_at_boundary;
+  for (std::size_t i = 0; i < cloud.p_M.size(); ++i) {
+    if (std::abs(Residual(shaft.cyl, cloud.p_M[i], r)) > 3.0 * options.feature_distance) continue;
+    on_shaft.push_back(cloud.p_M[i]);
+    on_shaft_at_boundary.push_back(cloud.at_boundary[i]);
+  }
+  int orientation = OrientTowardTip(on_shaft, on_shaft_at_boundary, shaft.cyl.c, shaft.cyl.a);
+  std::string note;
+  if (orientation == 0) {
+    if (std::find(on_shaft_at_boundary.begin(), on_shaft_at_boundary.end(), true) !=
+        on_shaft_at_boundary.end()) {
+      out.status = ToolLocalizationStatus::kTipNotVisible;
+      out.message = "the tool cloud touches the volume boundary at both ends";
+      return out;
+    }
+    // No end at the boundary: instruments reach into the eye from above, so the tip is deeper.
+    orientation = shaft.cyl.a.z() >= 0.0 ? +1 : -1;
+    note = "; no end at the boundary, axis oriented toward depth";
+  }
+  shaft.cyl.a *= orientation;
+
+  const Eigen::Vector3d beam = volume.directions().col(g.depth).normalized();
+  const double db_per_unit = DecibelsPerUnit(volume.type(), options.decibels_per_unit);
+  double end = EstimateTip(cloud, shaft.cyl, beam, db_per_unit, options);
+  if (std::isfinite(end)) {
+    // Refit without the points near the tip (the rim's blur, non-cylindrical features), then
+    // find the tip again on the refined axis.
+    ShaftFit refined = FitShaft(cloud, shaft.keep, shaft.cyl, end - options.tip_margin, options);
+    if (refined.status != ToolLocalizationStatus::kOk) return fail(refined);
+    shaft = std::move(refined);
+    end = EstimateTip(cloud, shaft.cyl, beam, db_per_unit, options);
+  }
+  if (!std::isfinite(end)) {
+    out.status = ToolLocalizationStatus::kTooFewPoints;
+    out.message = "fewer than three points within the tip window";
+    return out;
+  }
+  // A cylinder explaining a small part of the cloud has settled on something else.
+  if (4 * static_cast<std::size_t>(shaft.count) < cloud.p_M.size()) {
+    out.status = ToolLocalizationStatus::kDegenerateFit;
+    out.point_count = shaft.count;
+    out.message = "the fitted cylinder holds only " + std::to_string(shaft.count) + " of the " +
+                  std::to_string(cloud.p_M.size()) + " points";
+    return out;
+  }
+  out.status = ToolLocalizationStatus::kOk;
+  out.p_M_tip = shaft.cyl.c + end * shaft.cyl.a;
+  out.z_M_tool = shaft.cyl.a;
+  out.fitted = shaft.keep;
+  out.point_count = shaft.count;
+  out.rms_residual = shaft.rms;
+  out.message = std::to_string(shaft.count) + " of " + std::to_string(cloud.p_M.size()) +
+                " points fitted, rms " + std::to_string(shaft.rms * 1e6) + " µm" + note;
+  return out;
+}
+
+}  // namespace
+
+ToolLocalization LocalizeTool(const Volume& volume, const ToolLocalizationOptions& options) {
+  const auto require = [](bool ok, const char* field, double value, const char* expected) {
+    if (!ok) {
+      char text[200];
+      std::snprintf(text, sizeof text, "ToolLocalizationOptions.%s = %.6g, expected %s", field,
+                    value, expected);
+      throw std::invalid_argument(text);
+    }
+  };
+  require(options.shaft_radius > 0.0 && std::isfinite(options.shaft_radius), "shaft_radius",
+          options.shaft_radius, "a positive radius [m]");
+  require(options.tip_window > 0.0 && std::isfinite(options.tip_window), "tip_window",
+          options.tip_window, "a positive length [m]");
+  require(options.threshold_fraction > 0.0 && options.threshold_fraction < 1.0,
+          "threshold_fraction", options.threshold_fraction, "a fraction in (0, 1)");
+  require(options.shadow_gap >= 0.0 && std::isfinite(options.shadow_gap), "shadow_gap",
+          options.shadow_gap, "a non-negative length [m]");
+  require(options.shadow_length > 0.0 && std::isfinite(options.shadow_length), "shadow_length",
+          options.shadow_length, "a positive length [m]");
+  require(options.max_lit_fraction >= 0.0 && options.max_lit_fraction < 1.0, "max_lit_fraction",
+          options.max_lit_fraction, "a fraction in [0, 1)");
+  require(options.feature_distance > 0.0 && std::isfinite(options.feature_distance),
+          "feature_distance", options.feature_distance, "a positive length [m]");
+  require(options.max_surface_extent > 0.0 && std::isfinite(options.max_surface_extent),
+          "max_surface_extent", options.max_surface_extent, "a positive length [m]");
+  require(options.tip_margin >= 0.0 && options.tip_margin < options.tip_window, "tip_margin",
+          options.tip_margin, "a length in [0, tip_window) [m]");
+  require(options.max_arc_angle > 0.0 && options.max_arc_angle <= std::numbers::pi, "max_arc_angle",
+          options.max_arc_angle, "an angle in (0, π] [rad]");
+  require(options.decibels_per_unit >= 0.0 && std::isfinite(options.decibels_per_unit),
+          "decibels_per_unit", options.decibels_per_unit, "0 (automatic) or a positive scale");
+  require(options.min_points >= 5, "min_points", options.min_points, "at least 5");
+  require(options.max_iterations >= 1, "max_iterations", options.max_iterations, "at least 1");
+  if (volume.voxel_count() == 0) {
+    throw std::invalid_argument("LocalizeTool: the volume is empty");
+  }
+  switch (volume.type()) {
+    case VoxelType::kUInt8:
+      return Localize<std::uint8_t>(volume, options);
+    case VoxelType::kUInt16:
+      return Localize<std::uint16_t>(volume, options);
+    case VoxelType::kFloat32:
+      return Localize<float>(volume, options);
+  }
+  return {};
+}
+
+}  // namespace sclera
