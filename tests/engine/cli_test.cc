@@ -215,6 +215,48 @@ TEST(Cli, PhantomWritesARecordedEyeThatMatchesTheLibrary) {
   EXPECT_LT((Vec(j["tool"]["tip_mm"]) * 1e-3 - expected.tool->tip).norm(), 1e-12);
 }
 
+TEST(Cli, OctSegmentWritesOneHeightMapPerLabel) {
+  const std::filesystem::path dir = test::TempDir("cli_segment");
+  ASSERT_EQ(
+      RunSclera("phantom --kind posterior --seed 3 --size 64x8x256 --out " + (dir / "eye").string())
+          .exit_code,
+      0);
+  const Outcome o = RunSclera("oct segment " + (dir / "eye").string() + " --out " +
+                              (dir / "seg").string() + " --json");
+  ASSERT_EQ(o.exit_code, 0) << o.err;
+  const Json j = Json::parse(o.out);
+  ASSERT_EQ(j["surfaces"].size(), 2u);
+  for (const Json& s : j["surfaces"]) {
+    // No tool: every column of this fundus shows both surfaces.
+    EXPECT_GT(s["found_fraction"].get<double>(), 0.9) << s;
+    const HeightMap map = ReadHeightMapNrrd(s["file"].get<std::string>());
+    EXPECT_EQ(map.sizes[0], 64);
+    EXPECT_EQ(map.sizes[1], 8);
+  }
+  // A bare volume needs its kind.
+  const Outcome bare = RunSclera("oct segment " + (dir / "eye" / "volume.nrrd").string() +
+                                 " --out " + (dir / "seg2").string());
+  EXPECT_EQ(bare.exit_code, 2);
+  EXPECT_THAT(bare.err, HasSubstr("a single volume needs --kind anterior|posterior"));
+}
+
+TEST(Cli, OctLocalizeReportsAVolumeWithoutATool) {
+  const std::filesystem::path dir = test::TempDir("cli_localize");
+  ASSERT_EQ(
+      RunSclera("phantom --kind posterior --seed 4 --size 64x8x256 --out " + (dir / "eye").string())
+          .exit_code,
+      0);
+  const Outcome o =
+      RunSclera("oct localize " + (dir / "eye").string() + " --shaft-diameter 0.3 --json");
+  EXPECT_EQ(o.exit_code, 3) << o.err;
+  const Json j = Json::parse(o.out);
+  EXPECT_NE(j["status"], "ok");
+  EXPECT_EQ(j["frame"], "M");
+  const Outcome bad = RunSclera("oct localize " + (dir / "eye").string() + " --shaft-diameter -1");
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_THAT(bad.err, HasSubstr("--shaft-diameter: -1 mm is not a positive diameter"));
+}
+
 TEST(Cli, PhantomRejectsBadOptions) {
   const std::string out = " --out " + (test::TempDir("cli_phantom_bad") / "eye").string();
   const std::pair<std::string, std::string> cases[] = {
