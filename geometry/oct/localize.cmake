@@ -1,7 +1,8 @@
 # Sources of OCT localize (added to sclera_geometry): the tool in an OCT volume (paper, Sec.
 # "Tooltip Localization") and its pictures (WriteLocalizationPictures, declared in
-# tool_localization.h). OpenCV (drawing, PNG) stays private: no OpenCV type appears in a header. io.cmake links it already; find and link it here too so that this
-# list stands on its own (SYSTEM: OpenCV's headers warn under C++20, and warnings are errors).
+# tool_localization.h). OpenCV (drawing, PNG) stays private: no OpenCV type appears in a header.
+# io.cmake links OpenCV already; it is found and linked here too so that this list stands on
+# its own (SYSTEM: OpenCV's headers warn under C++20, and warnings are errors).
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
 target_sources(sclera_geometry PRIVATE
   ${CMAKE_CURRENT_LIST_DIR}/localization_pictures.cc

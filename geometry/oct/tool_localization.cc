@@ -57,18 +57,18 @@ Eigen::Vector3d VolumeIndex(const Grid& g, double ia, double ib, double k) {
   return index;
 }
 
-// Hands each lateral row ib of A-scans to `body(ib, base, column_stride)`: A-scan ia of the row
-// is base[ia * column_stride + k], k = 0 … nd − 1. A-scans stored with depth fastest are read
-// in place; other layouts are gathered row by row, in memory order.
+// Hands every `row_step`-th lateral row ib of A-scans to `body(ib, base, column_stride)`:
+// A-scan ia of the row is base[ia * column_stride + k], k = 0 … nd − 1. A-scans stored with
+// depth fastest are read in place; other layouts are gathered row by row, in memory order.
 template <typename T, typename Body>
-void ForEachRow(const Volume& volume, const Grid& g, const Body& body) {
+void ForEachRow(const Volume& volume, const Grid& g, const Body& body, std::int64_t row_step = 1) {
   const T* data = volume.voxels<T>().data();
   if (g.sd == 1) {
-    for (std::int64_t ib = 0; ib < g.nb; ++ib) body(ib, data + ib * g.sb, g.sa);
+    for (std::int64_t ib = 0; ib < g.nb; ib += row_step) body(ib, data + ib * g.sb, g.sa);
     return;
   }
   std::vector<T> row(static_cast<std::size_t>(g.na * g.nd));
-  for (std::int64_t ib = 0; ib < g.nb; ++ib) {
+  for (std::int64_t ib = 0; ib < g.nb; ib += row_step) {
     const T* base = data + ib * g.sb;
     const auto put = [&](std::int64_t ia, std::int64_t k) {
       row[static_cast<std::size_t>(ia * g.nd + k)] = base[ia * g.sa + k * g.sd];
@@ -107,23 +107,29 @@ double Quantile(std::vector<double>* values, double q) {
 
 template <typename T>
 Levels MeasureLevels(const Volume& volume, const Grid& g, const ToolLocalizationOptions& options) {
+  // The statistics of 32 rows or more, spread over the grid: about a million voxels for the
+  // background (whole A-scans), all their A-scans' maxima for the bright level.
+  const std::int64_t row_step = std::max<std::int64_t>(1, g.nb / 32);
+  const std::int64_t rows = (g.nb + row_step - 1) / row_step;
   std::vector<double> maxima;
-  maxima.reserve(static_cast<std::size_t>(g.na * g.nb));
+  maxima.reserve(static_cast<std::size_t>(g.na * rows));
   std::vector<double> sample;
-  // About a million voxels for the background: whole A-scans, spread over the grid.
-  const std::int64_t every = std::max<std::int64_t>(1, g.na * g.nb * g.nd / 1'000'000);
+  const std::int64_t every = std::max<std::int64_t>(1, g.na * rows * g.nd / 1'000'000);
   std::int64_t column = 0;
-  ForEachRow<T>(volume, g, [&](std::int64_t, const T* base, std::ptrdiff_t column_stride) {
-    for (std::int64_t ia = 0; ia < g.na; ++ia, ++column) {
-      const T* a = base + ia * column_stride;
-      T m = a[0];
-      for (std::int64_t k = 1; k < g.nd; ++k) m = std::max(m, a[k]);
-      maxima.push_back(static_cast<double>(m));
-      if (column % every == 0) {
-        for (std::int64_t k = 0; k < g.nd; ++k) sample.push_back(static_cast<double>(a[k]));
-      }
-    }
-  });
+  ForEachRow<T>(
+      volume, g,
+      [&](std::int64_t, const T* base, std::ptrdiff_t column_stride) {
+        for (std::int64_t ia = 0; ia < g.na; ++ia, ++column) {
+          const T* a = base + ia * column_stride;
+          T m = a[0];
+          for (std::int64_t k = 1; k < g.nd; ++k) m = std::max(m, a[k]);
+          maxima.push_back(static_cast<double>(m));
+          if (column % every == 0) {
+            for (std::int64_t k = 0; k < g.nd; ++k) sample.push_back(static_cast<double>(a[k]));
+          }
+        }
+      },
+      row_step);
   Levels levels;
   levels.background = Quantile(&sample, 0.25);
   levels.bright = Quantile(&maxima, 0.99);

@@ -167,11 +167,11 @@ struct CylinderFit {
 /// Sec. "Tooltip Localization"): of the coordinates within `window` of the end, sorted, the
 /// cumulative percentage (mid-rank plotting positions) is fitted by a line in the coordinate,
 /// and the end is where that line reaches 100 %; the window follows the estimate until it
-/// settles. Unbiased for coordinates spread uniformly up to the end, as the surface points of a
-/// flat-ended cylinder sampled on a lateral grid are (its rim projects onto the axis at the tip).
-/// `weights` (empty: all 1) let each coordinate count for a fraction of a point: with weights
-/// proportional to the specular amplitude relative to the shaft's, the percentage conserves the
-/// mass that the lateral point-spread function moves across the rim, and the end stays unbiased.
+/// settles. Exact for coordinates spread evenly up to the end; for the surface points of a
+/// flat-ended cylinder sampled on a lateral grid (its rim projects onto the axis at the tip) the
+/// estimate scatters by ~0.1 of the grid spacing about the tip, bias under 0.02 of it.
+/// `weights` (empty: all 1) let each coordinate count for a share of a point, 0 dropping it
+/// (LocalizeTool keeps the A-scans with at least half the shaft's specular amplitude).
 /// Units: those of `s` (m). Returns NaN for fewer than three coordinates in the window.
 /// @throws std::invalid_argument for a non-positive window, weights of another size than `s`,
 ///         or a negative or non-finite weight.
