@@ -4,8 +4,10 @@
 #include <atomic>
 #include <cctype>
 #include <cmath>
+#include <exception>
 #include <limits>
 #include <memory>
+#include <mutex>
 #include <numbers>
 #include <stdexcept>
 #include <string>
@@ -45,8 +47,8 @@ struct Recipe {
   bool output = true;  // false: a helper path others hang from (not returned)
   Polarity polarity = Polarity::kDarkToBright;
   double dark = 30 * kUm;  // mean of this much on the dark side of the edge
-  double near = 10 * kUm;  // the bright side is the smaller of the means over [0, near)
-  double far = 40 * kUm;   // and [near, far) from the edge (a thin specular line fails this)
+  double near = 10 * kUm;  // the bright side: the dimmest `near`-long stretch within `far` of
+  double far = 40 * kUm;   // the edge (a thin specular line over its shadow fails this)
   BodyRule body = BodyRule::kNone;
   double body_begin = 0.0, body_end = 0.0, body_weight = 0.0;
   int reference = -1;  // recipe index of the surface the band hangs from; −1: the whole A-scan
@@ -90,7 +92,7 @@ std::vector<Recipe> Recipes(EyeKind kind) {
                  .band_max = 700 * kUm,
                  .max_slope = 0.2,
                  .flatten = true,
-                 .min_score = 40.0});
+                 .min_score = 15.0});
     // RPE inner boundary: the dark outer segments over that band, searched just above its
     // centre (the ellipsoid zone's step lies ≥ 35 µm higher).
     r.push_back({.label = "rpe",
@@ -116,8 +118,7 @@ std::vector<Recipe> Recipes(EyeKind kind) {
                .body_weight = 1.5,
                .max_slope = 2.5,
                .min_score = 10.0});
-  // 1 cornea_posterior: endothelium over the aqueous. A high bar (the stroma's level above it):
-  // the fading bottom of the iris' signal where the iris lies against the cornea is no edge.
+  // 1 cornea_posterior: endothelium and stroma over the aqueous.
   r.push_back({.label = "cornea_posterior",
                .polarity = Polarity::kBrightToDark,
                .dark = 80 * kUm,
@@ -126,8 +127,7 @@ std::vector<Recipe> Recipes(EyeKind kind) {
                .reference = 0,
                .band_min = 300 * kUm,
                .band_max = 3 * kMm,
-               .max_slope = 1.0,  // the cornea thickens steeply in depth toward the periphery
-               .flatten = true,
+               .max_slope = 2.5,
                .min_score = 10.0});
   // 2 iris_anterior: aqueous over a bright band whose signal is gone 0.4 mm below.
   r.push_back({.label = "iris_anterior",
@@ -188,7 +188,7 @@ std::vector<Recipe> Recipes(EyeKind kind) {
                .band_max = 20 * kMm,
                .interpolate_reference = false,
                .max_slope = 2.5,
-               .min_score = 6.0,
+               .min_score = 8.0,
                .max_dark = 3.0,
                .ridge = 60 * kUm,
                .verify_halfwidth = 2});
@@ -864,10 +864,23 @@ std::vector<LabelledSurface> SegmentSurfaces(const Volume& volume,
       }
     }
   };
+  // A worker's exception ends the others' work and is rethrown here.
+  std::exception_ptr failure;
+  std::mutex failure_mutex;
+  const auto guarded = [&] {
+    try {
+      work();
+    } catch (...) {
+      const std::lock_guard<std::mutex> lock(failure_mutex);
+      if (!failure) failure = std::current_exception();
+      next = count;
+    }
+  };
   std::vector<std::thread> pool;
-  for (std::int64_t t = 1; t < threads; ++t) pool.emplace_back(work);
-  work();
+  for (std::int64_t t = 1; t < threads; ++t) pool.emplace_back(guarded);
+  guarded();
   for (std::thread& t : pool) t.join();
+  if (failure) std::rethrow_exception(failure);
 
   if (options.smooth_result) {
     for (LabelledSurface& s : surfaces) MedianAlongBScans(&s.depth);

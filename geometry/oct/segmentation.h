@@ -27,7 +27,8 @@ struct SegmentationOptions {
   EyeKind kind = EyeKind::kPosterior;
   /// dB spanned by the full range of integer voxels (0…255 or 0…65535): log-compressed
   /// intensities are turned back into linear ones to place edges to a fraction of a sample.
-  /// Float voxels are taken to be in dB already.
+  /// Float voxels are taken to be in dB already, black from their 10th percentile up, and
+  /// clipped at this range above it.
   double display_range_db = 48.0;
   /// Axial resolution of the scanner (FWHM) [m]: sets the sub-sample edge fit's window.
   double axial_resolution = 9.2e-6;
@@ -41,23 +42,30 @@ struct SegmentationOptions {
 
 /// Finds SurfaceLabels(options.kind) in `volume` by graph search (FindBestPath) per B-scan —
 /// the planes spanned by the depth axis and the first lateral axis, one per sample of the
-/// second — on edge-score images in dB, then places each edge to a fraction of a sample at the
-/// linear-intensity step of the profiles averaged along the found path (Chiu et al. 2010's
-/// approach with a max-jump constraint; surfaces found in order, each in a band relative to the
-/// one above it; a column without a convincing edge is left NaN, which is what happens under a
-/// tool's shadow and behind the iris). Works for any axis order and voxel type.
+/// second — on edge-score images in dB (Chiu et al. 2010's shortest path, with a max-jump
+/// constraint and an "absent" state), then places each edge to a fraction of a sample at the
+/// step of the linear-intensity profile averaged along the found path. Surfaces are found in
+/// order, each in a band relative to one found before (ordering by construction), on the
+/// B-scan averaged to ≈ 10 µm (posterior) or 24 µm (anterior) samples first and then within
+/// ±2 coarse samples at full resolution. A column without a convincing edge is left NaN, which
+/// is what happens under a tool's shadow (only noise there) and behind the iris. Results do not
+/// depend on the axis order or the thread count.
 ///
-/// Posterior: ilm (dark vitreous → bright nerve-fibre layer); rpe (inner boundary of the
-/// RPE band, the deepest dark-to-bright step of the outer retina, told from the ellipsoid zone
-/// above it by the brightness of what lies beneath: RPE and choroid vs the dark outer segments).
-/// Anterior: cornea_anterior (air → epithelium); cornea_posterior (endothelium → aqueous);
-/// iris_anterior (aqueous → iris, whose signal dies out within its thickness);
-/// lens_anterior (aqueous → capsule, followed by the lens' persistent signal); iris_posterior
-/// (only where a clear step is seen, which the iris' own shadow usually prevents);
-/// lens_posterior (capsule → vitreous, deep below the anterior capsule).
+/// Posterior: ilm (dark vitreous → bright nerve-fibre layer; a thin specular tool line over
+/// its shadow is no such edge); rpe (the RPE's inner boundary: first the brightest thin layer of
+/// the outer retina with no dark layer beneath it — the RPE over the choroid, where the
+/// ellipsoid zone lies over the dark outer segments — searched parallel to the ILM, then its
+/// dark-to-bright step just above that layer's centre).
+/// Anterior: cornea_anterior (air → epithelium, stroma beneath); cornea_posterior (endothelium
+/// → aqueous); iris_anterior (aqueous → iris, whose signal dies out within its thickness);
+/// lens_anterior (aqueous → capsule with the cortex' persistent signal beneath; a column holds
+/// the iris or the lens, never both); iris_posterior (only where a clear step is seen, which the
+/// iris' own shadow usually prevents); lens_posterior (capsule → vitreous, ≥ 3 mm below the
+/// anterior capsule, where the lens is seen).
 /// @returns one LabelledSurface per label, in SurfaceLabels order.
 /// @throws std::invalid_argument for an empty volume, fewer than 8 samples along the depth
-///         axis, or options out of range (display range, resolution, smoothing ≤ 0; threads < 0).
+///         axis, or options out of range (display range, resolution ≤ 0; lateral smoothing
+///         < 0 or not finite; threads < 0).
 [[nodiscard]] std::vector<LabelledSurface> SegmentSurfaces(const Volume& volume,
                                                            const SegmentationOptions& options);
 
@@ -66,7 +74,7 @@ struct ModelSegmentationOptions {
   /// Surface label of each output channel, in depth order. Empty: SurfaceLabels(kind).
   std::vector<std::string> labels;
   EyeKind kind = EyeKind::kPosterior;
-  /// A column's surface is kept where the path's probability there is at least this.
+  /// A column's surface is kept where the path's probability there is at least this, in (0, 1).
   double min_probability = 0.5;
   /// Largest slope of a surface in image depth per lateral distance (sets the max jump).
   double max_slope = 2.0;
@@ -81,17 +89,19 @@ struct ModelSegmentationOptions {
 /// Contract. Input: one float32 tensor N × 1 × H × W — N B-scans (consecutive samples along
 /// the second lateral axis), H = samples along the depth axis (row 0 = sample 0), W = A-scans
 /// along the first lateral axis; intensities in [0, 1]: uint8 / 255, uint16 / 65535, float (dB)
-/// as (v − floor) / display_range_db clamped to [0, 1] with floor the volume's 1st percentile.
-/// The model must accept any N, H, W it is given (or exactly the volume's H and W). Output:
-/// one float32 tensor N × L × H × W, L = labels.size(): channel c is the probability that
-/// surface c passes through row h of column w. Decoding: per B-scan and channel, in channel
-/// order, the best path (FindBestPath) through p − min_probability with a max jump from
-/// max_slope, each channel searched below the previous channel's row in that column where that
-/// one was found; the row is refined by a parabola through the probabilities at h − 1, h, h + 1.
-/// Depths as SegmentSurfaces.
-/// @throws std::invalid_argument for an empty volume or bad options;
-/// @throws std::runtime_error when the model cannot be read or its output is not N × L × H × W
-///         (the message names the file and the shape).
+/// as (v − p1) / display_range_db clamped to [0, 1], p1 the volume's 1st percentile. The model
+/// must accept the N, H, W it is given (dynamic axes, or exactly the volume's H and W with
+/// batch = 1). Output: one float32 tensor N × L × H × W, L = labels.size(), in depth order:
+/// channel c holds the probability that surface c passes through row h of column w.
+/// Decoding, per B-scan and channel in order: the best path (FindBestPath) through
+/// p − min_probability (absent where no path beats it), max jump from max_slope, each channel
+/// searched below the row of the previous channel in that column where that one was found;
+/// the sub-row position is the centroid of the probability above the midpoint between the
+/// path's peak and min_probability over the contiguous rows around it (an edge that falls
+/// between two rows, equally probable in both, lands between them). Depths as SegmentSurfaces.
+/// @throws std::invalid_argument for an empty volume or options out of range.
+/// @throws std::runtime_error when the model cannot be read, fails on the input, or its output
+///         is not N × L × H × W float (the message names the file and both shapes).
 [[nodiscard]] std::vector<LabelledSurface> SegmentWithModel(
     const Volume& volume, const std::filesystem::path& model,
     const ModelSegmentationOptions& options);
@@ -118,8 +128,8 @@ struct SegmentationPictureOptions {
 /// Pictures for people: DIR/bscan_<j>.png (B-scan j, each found surface drawn in its own
 /// colour with a legend, the truth dotted when given), DIR/enface_depth.png (depth map of one
 /// surface, colour-coded, NaN grey, range in mm written on it), DIR/enface_thickness.png (ILM →
-/// RPE or corneal thickness, when both surfaces exist) and DIR/enface_mip.png (maximum
-/// intensity along the A-scans). Creates DIR. @returns the files written.
+/// RPE or corneal thickness, when both surfaces exist) and DIR/enface_mean.png (mean intensity
+/// along each A-scan: a tool's shadow shows dark). Creates DIR. @returns the files written.
 /// @throws std::invalid_argument for an empty volume, a B-scan index out of range, or surfaces
 ///         whose grid is not the volume's lateral grid.
 /// @throws std::runtime_error when a file cannot be written.

@@ -1,8 +1,10 @@
 #include "geometry/oct/segmentation_bscan.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <vector>
 
 namespace sclera::internal {
 

@@ -1,11 +1,7 @@
 #pragma once
 
-#include <algorithm>
 #include <array>
-#include <atomic>
 #include <cstdint>
-#include <thread>
-#include <vector>
 
 #include <Eigen/Core>
 
@@ -48,27 +44,5 @@ void ReadBScan(const Volume& volume, const BScanLayout& layout, std::int64_t ind
 
 /// A NaN-filled HeightMap over the volume's lateral grid (origin: the volume's origin).
 [[nodiscard]] HeightMap EmptyHeightMap(const Volume& volume, const BScanLayout& layout);
-
-/// Runs body(i) for i in [0, n) on `threads` threads (0: the machine's cores), each index
-/// exactly once; body must write only what belongs to index i.
-template <typename Body>
-void ParallelFor(std::int64_t n, int threads, const Body& body) {
-  std::int64_t count = threads > 0 ? threads : std::thread::hardware_concurrency();
-  count =
-      std::clamp<std::int64_t>(count, 1, std::max<std::int64_t>(1, std::min<std::int64_t>(n, 64)));
-  if (count == 1) {
-    for (std::int64_t i = 0; i < n; ++i) body(i);
-    return;
-  }
-  std::atomic<std::int64_t> next{0};
-  std::vector<std::thread> pool;
-  pool.reserve(static_cast<std::size_t>(count));
-  for (std::int64_t t = 0; t < count; ++t) {
-    pool.emplace_back([&] {
-      for (std::int64_t i = next++; i < n; i = next++) body(i);
-    });
-  }
-  for (std::thread& t : pool) t.join();
-}
 
 }  // namespace sclera::internal

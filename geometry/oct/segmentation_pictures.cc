@@ -236,24 +236,32 @@ std::vector<std::filesystem::path> WriteSegmentationPictures(
           ColourMap(thickness, 1e6, std::string(name) + " thickness (image)", "um"), &files);
     break;
   }
-  // En face: maximum intensity along each A-scan.
+  // En face: mean intensity along each A-scan (shadows dark), contrast-stretched between its
+  // 1st and 99th percentiles.
   {
     Eigen::MatrixXf db;
-    cv::Mat mip(static_cast<int>(layout.count), static_cast<int>(layout.columns), CV_8UC1);
+    Eigen::MatrixXf mean(layout.count, layout.columns);
     for (std::int64_t j = 0; j < layout.count; ++j) {
       internal::ReadBScan(volume, layout, j, map, &db);
-      const Eigen::RowVectorXf m = db.colwise().maxCoeff();
-      for (std::int64_t x = 0; x < layout.columns; ++x) {
-        mip.at<std::uint8_t>(static_cast<int>(j), static_cast<int>(x)) =
-            static_cast<std::uint8_t>(std::clamp(m[x] / range * 255.0, 0.0, 255.0));
+      mean.row(j) = db.colwise().mean();
+    }
+    std::vector<float> sorted(mean.data(), mean.data() + mean.size());
+    std::sort(sorted.begin(), sorted.end());
+    const float lo = sorted[sorted.size() / 100], hi = sorted[sorted.size() * 99 / 100];
+    cv::Mat projection(static_cast<int>(layout.count), static_cast<int>(layout.columns), CV_8UC1);
+    for (int j = 0; j < projection.rows; ++j) {
+      for (int x = 0; x < projection.cols; ++x) {
+        const double v = hi > lo ? (mean(j, x) - lo) / (hi - lo) : 0.5;
+        projection.at<std::uint8_t>(j, x) =
+            static_cast<std::uint8_t>(std::clamp(v * 255.0, 0.0, 255.0));
       }
     }
     const double sx = std::clamp(768.0 / static_cast<double>(layout.columns), 1.0, 16.0);
     const double sy =
         std::clamp(sx * volume.spacing(layout.lateral_axes[1]) / layout.column_spacing, 1.0, 32.0);
     cv::Mat big;
-    cv::resize(mip, big, cv::Size(), sx, sy, cv::INTER_NEAREST);
-    Write(dir / "enface_mip.png", big, &files);
+    cv::resize(projection, big, cv::Size(), sx, sy, cv::INTER_NEAREST);
+    Write(dir / "enface_mean.png", big, &files);
   }
   return files;
 }

@@ -1,5 +1,6 @@
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <regex>
 #include <stdexcept>
@@ -98,6 +99,8 @@ TEST(ModelSegmentation, FindsTheIlmOfAPhantomEndToEnd) {
     ++hits;
     error += std::abs(f - truth) / dd;
   }
+  std::printf("  ONNX ilm: found %.1f%% of %lld, MAE %.2f px\n", 100.0 * hits / visible,
+              static_cast<long long>(visible), error / hits);
   EXPECT_GE(hits, visible * 9 / 10);
   EXPECT_LE(error / hits, 2.0);
 }

@@ -28,7 +28,8 @@ struct Case {
   bool tool;
   bool optics;
   bool depth_fastest;
-  bool fine = false;  // 256 × 8 × 1024 instead of the kind's test size
+  // Lateral × lateral × depth samples; zero: the kind's test size.
+  std::array<std::int64_t, 3> size = {0, 0, 0};
 };
 
 std::string Name(const Case& c);
@@ -37,7 +38,10 @@ void PrintTo(const Case& c, std::ostream* os);
 std::string Name(const Case& c) {
   return std::string(ToString(c.kind)) + "_seed" + std::to_string(c.seed) +
          (c.tool ? "_tool" : "_notool") + (c.optics ? "_optics" : "_geometric") +
-         (c.depth_fastest ? "_depthfirst" : "_depthlast") + (c.fine ? "_fine" : "");
+         (c.depth_fastest ? "_depthfirst" : "_depthlast") +
+         (c.size[0] ? "_" + std::to_string(c.size[0]) + "x" + std::to_string(c.size[1]) + "x" +
+                          std::to_string(c.size[2])
+                    : "");
 }
 
 void PrintTo(const Case& c, std::ostream* os) { *os << Name(c); }
@@ -52,7 +56,7 @@ PhantomOptions Options(const Case& c) {
   // Posterior: 6.5 µm samples; anterior: 23 µm (a 12 mm deep range over 512 samples).
   o.size = c.kind == EyeKind::kPosterior ? std::array<std::int64_t, 3>{128, 16, 384}
                                          : std::array<std::int64_t, 3>{128, 16, 512};
-  if (c.fine) o.size = {256, 8, 1024};
+  if (c.size[0] > 0) o.size = c.size;
   return o;
 }
 
@@ -62,6 +66,13 @@ const std::vector<std::pair<std::string, std::string>> kOrder = {
     {"cornea_anterior", "cornea_posterior"},
     {"cornea_posterior", "iris_anterior"},
     {"cornea_posterior", "lens_anterior"},
+    {"iris_anterior", "iris_posterior"},
+    {"lens_anterior", "lens_posterior"}};
+
+// The two surfaces of each tissue layer.
+const std::vector<std::pair<std::string, std::string>> kTissues = {
+    {"ilm", "rpe"},
+    {"cornea_anterior", "cornea_posterior"},
     {"iris_anterior", "iris_posterior"},
     {"lens_anterior", "lens_posterior"}};
 
@@ -89,6 +100,16 @@ std::map<std::string, LabelFigures> Evaluate(const Phantom& p,
   const double dx = p.volume.spacing(p.volume.lateral_axes()[0]);
   const std::int64_t nx = p.surfaces[0].image.sizes[0], ny = p.surfaces[0].image.sizes[1];
   std::map<std::string, LabelFigures> figures;
+  // The surface on top of the tissue each surface bounds from below (−1: none).
+  std::vector<int> tissue_top(found.size(), -1);
+  for (std::size_t s = 0; s < found.size(); ++s) {
+    for (const auto& [top, bottom] : kTissues) {
+      if (found[s].label != bottom) continue;
+      for (std::size_t o = 0; o < found.size(); ++o) {
+        if (found[o].label == top) tissue_top[s] = static_cast<int>(o);
+      }
+    }
+  }
   for (std::size_t s = 0; s < found.size(); ++s) {
     const HeightMap& t = p.surfaces[s].image;
     const HeightMap& f = found[s].depth;
@@ -143,13 +164,19 @@ std::map<std::string, LabelFigures> Evaluate(const Phantom& p,
         }
       }
       // Under the tool's shadow: hidden with the tool, seen without it; counted inside the
-      // shadow (both neighbours along the B-scan shadowed too), as its edge is blurred.
+      // shadow (both neighbours along the B-scan shadowed too), as its edge is blurred. Not
+      // where the tool is inside the tissue this surface bounds (the phantom's random tool can
+      // cut into the cornea: its upper surface is seen, this one is not), where the shadow's
+      // border through the bright stroma is an edge like this surface's.
       if (without_tool != nullptr) {
         const auto shadowed = [&](std::int64_t m) {
           return std::isnan(t.values[m]) && !std::isnan(without_tool->surfaces[s].image.values[m]);
         };
         const std::int64_t i = k % nx;
-        if (i > 0 && i + 1 < nx && shadowed(k) && shadowed(k - 1) && shadowed(k + 1)) {
+        const bool in_tissue =
+            tissue_top[s] >= 0 && !std::isnan(p.surfaces[tissue_top[s]].image.values[k]);
+        if (!in_tissue && i > 0 && i + 1 < nx && shadowed(k) && shadowed(k - 1) &&
+            shadowed(k + 1)) {
           ++fig.shadowed;
           if (!std::isnan(w)) ++fig.found_in_shadow;
         }
@@ -242,7 +269,9 @@ INSTANTIATE_TEST_SUITE_P(
         Case{EyeKind::kPosterior, 6, true, true, false},
         Case{EyeKind::kPosterior, 7, false, true, true},
         Case{EyeKind::kPosterior, 8, true, false, true},
-        Case{EyeKind::kPosterior, 9, true, true, true, true},
+        // Finer sampling (the coarse-to-fine search): 2.4 µm / 11.7 µm samples in depth.
+        Case{EyeKind::kPosterior, 9, true, true, true, {256, 8, 1024}},
+        Case{EyeKind::kPosterior, 10, true, false, true, {512, 4, 1024}},
         Case{EyeKind::kAnterior, 1, false, false, true},
         Case{EyeKind::kAnterior, 2, false, true, false},
         Case{EyeKind::kAnterior, 3, true, false, false},
@@ -251,7 +280,8 @@ INSTANTIATE_TEST_SUITE_P(
         Case{EyeKind::kAnterior, 6, true, true, false},
         Case{EyeKind::kAnterior, 7, false, true, true},
         Case{EyeKind::kAnterior, 8, true, false, true},
-        Case{EyeKind::kAnterior, 9, true, false, true, true}),
+        Case{EyeKind::kAnterior, 9, true, false, true, {256, 8, 1024}},
+        Case{EyeKind::kAnterior, 10, false, true, false, {512, 4, 1024}}),
     [](const ::testing::TestParamInfo<Case>& info) { return Name(info.param); });
 
 PhantomOptions Small(EyeKind kind, std::uint64_t seed) {
@@ -430,7 +460,7 @@ TEST(Segmentation, PicturesShowTheSurfacesInTheirColours) {
   std::vector<std::string> names;
   for (const auto& f : files) names.push_back(f.filename().string());
   EXPECT_EQ(names, (std::vector<std::string>{"bscan_3.png", "enface_depth.png",
-                                             "enface_thickness.png", "enface_mip.png"}));
+                                             "enface_thickness.png", "enface_mean.png"}));
   const cv::Mat bscan = cv::imread((dir / "bscan_3.png").string(), cv::IMREAD_COLOR);
   ASSERT_FALSE(bscan.empty());
   EXPECT_GE(bscan.cols, p.volume.size(1));
@@ -445,7 +475,7 @@ TEST(Segmentation, PicturesShowTheSurfacesInTheirColours) {
     }
   }
   EXPECT_GT(red, p.volume.size(1));
-  for (const char* name : {"enface_depth.png", "enface_thickness.png", "enface_mip.png"}) {
+  for (const char* name : {"enface_depth.png", "enface_thickness.png", "enface_mean.png"}) {
     const cv::Mat m = cv::imread((dir / name).string(), cv::IMREAD_UNCHANGED);
     ASSERT_FALSE(m.empty()) << name;
     EXPECT_GE(m.cols, p.volume.size(1)) << name;
