@@ -17,6 +17,8 @@
 
 #include <benchmark/benchmark.h>
 
+#include "bench/peak_memory.h"
+
 #include "geometry/oct/nrrd.h"
 #include "geometry/oct/volume.h"
 
@@ -109,23 +111,8 @@ Fixture& Data() {
   return f;
 }
 
-// A field of /proc/self/status in bytes ("VmHWM", "VmRSS").
-double StatusBytes(const std::string& field) {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.rfind(field + ":", 0) == 0) return std::stod(line.substr(field.size() + 1)) * 1024.0;
-  }
-  return NAN;
-}
-
-// Resets VmHWM to the current RSS (Linux ≥ 4.0); false when not allowed.
-bool ResetPeak() {
-  std::ofstream out("/proc/self/clear_refs");
-  out << "5";
-  out.flush();
-  return static_cast<bool>(out);
-}
+using bench::ResetPeak;
+using bench::StatusBytes;
 
 void BM_LoadGzipNrrd(benchmark::State& state) {
   Fixture& f = Data();

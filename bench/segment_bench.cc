@@ -14,6 +14,8 @@
 
 #include <benchmark/benchmark.h>
 
+#include "bench/peak_memory.h"
+
 #include "geometry/oct/eye_phantom.h"
 #include "geometry/oct/segmentation.h"
 
@@ -34,23 +36,8 @@ const Phantom& Eye(EyeKind kind) {
   return kind == EyeKind::kPosterior ? posterior : anterior;
 }
 
-// A field of /proc/self/status in bytes ("VmHWM", "VmRSS").
-double StatusBytes(const std::string& field) {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.rfind(field + ":", 0) == 0) return std::stod(line.substr(field.size() + 1)) * 1024.0;
-  }
-  return NAN;
-}
-
-// Resets VmHWM to the current RSS (Linux ≥ 4.0); false when not allowed.
-bool ResetPeak() {
-  std::ofstream out("/proc/self/clear_refs");
-  out << "5";
-  out.flush();
-  return static_cast<bool>(out);
-}
+using bench::ResetPeak;
+using bench::StatusBytes;
 
 // range(0): 0 posterior, 1 anterior; range(1): threads (0: all cores).
 void BM_Segment(benchmark::State& state) {
