@@ -9,3 +9,4 @@ target_link_libraries(phantom_bench PRIVATE sclera::geometry benchmark::benchmar
 include(${CMAKE_CURRENT_SOURCE_DIR}/io.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/localize.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/segment.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/anatomy.cmake OPTIONAL)

@@ -1,4 +1,5 @@
 add_library(sclera_engine
+  cli/anatomy_commands.cc
   cli/cli.cc
   cli/kinematics_commands.cc
   cli/oct_commands.cc

@@ -22,3 +22,8 @@ target_link_libraries(sclera_geometry
 include(${CMAKE_CURRENT_SOURCE_DIR}/oct/io.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/oct/localize.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/oct/segment.cmake OPTIONAL)
+
+# Anatomy occupancy model, tools, collision and clearance.
+include(${CMAKE_CURRENT_SOURCE_DIR}/anatomy/tools.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/anatomy/anatomy.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/anatomy/export.cmake OPTIONAL)

@@ -16,6 +16,7 @@ packages=(
   libbenchmark-dev
   zlib1g-dev
   libopencv-dev
+  liboctomap-dev libfcl-dev libccd-dev libdynamicedt3d-dev
   clang-14 libfuzzer-14-dev
   python3-onnx
 )

@@ -5,6 +5,7 @@
 #include <CLI/CLI.hpp>
 
 #include "engine/cli/commands.h"
+#include "engine/cli/anatomy_commands.h"
 #include "engine/cli/oct_commands.h"
 #include "engine/cli/parse.h"
 #include "geometry/io/yaml_reader.h"
@@ -102,6 +103,35 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   segment_cmd->add_option("--png", segment.png, "Folder for pictures of what was found");
   segment_cmd->add_flag("--json", segment.json, "Machine-readable output");
 
+  CLI::App* anatomy_cmd =
+      app.add_subcommand("anatomy", "Anatomy model: labelled occupancy, distances to tissue");
+  anatomy_cmd->require_subcommand(1);
+  AnatomyBuildCliOptions anatomy_build;
+  CLI::App* build_cmd = anatomy_cmd->add_subcommand(
+      "build", "Segment an eye and write its anatomy model (.bt, .ot, PLY, pictures)");
+  build_cmd->add_option("eye", anatomy_build.eye, "A volume file or a recorded-eye folder")
+      ->required();
+  build_cmd->add_option("--kind", anatomy_build.kind, "anterior or posterior (for a single volume)");
+  build_cmd->add_option("--volume", anatomy_build.volume_index, "Which volume of a recorded eye");
+  build_cmd->add_option("--out", anatomy_build.out, "Output folder")->required();
+  build_cmd->add_option("--resolution", anatomy_build.resolution_um,
+                        "Finest voxel of the occupancy tree [um] (default 20)");
+  build_cmd->add_option("--shaft-diameter", anatomy_build.shaft_diameter_mm,
+                        "Find a tool of this shaft diameter [mm]: only its shadow is unknown");
+  build_cmd->add_flag("--json", anatomy_build.json, "Machine-readable output");
+  AnatomyQueryCliOptions anatomy_query;
+  CLI::App* query_cmd = anatomy_cmd->add_subcommand(
+      "query", "Label at points and signed distance to every label");
+  query_cmd->add_option("eye", anatomy_query.eye, "A volume file or a recorded-eye folder")
+      ->required();
+  query_cmd->add_option("--kind", anatomy_query.kind, "anterior or posterior (for a single volume)");
+  query_cmd->add_option("--volume", anatomy_query.volume_index, "Which volume of a recorded eye");
+  query_cmd->add_option("--point", anatomy_query.points, "x,y,z in mm, in M (repeatable)")
+      ->required();
+  query_cmd->add_option("--shaft-diameter", anatomy_query.shaft_diameter_mm,
+                        "Find a tool of this shaft diameter [mm]: only its shadow is unknown");
+  query_cmd->add_flag("--json", anatomy_query.json, "Machine-readable output");
+
   std::vector<std::string> reversed(args.rbegin(), args.rend());
   try {
     app.parse(reversed);
@@ -122,6 +152,8 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
     if (phantom_cmd->parsed()) return RunPhantom(phantom, out, err);
     if (localize_cmd->parsed()) return RunLocalize(localize, out);
     if (segment_cmd->parsed()) return RunSegment(segment, out);
+    if (build_cmd->parsed()) return RunAnatomyBuild(anatomy_build, out, err);
+    if (query_cmd->parsed()) return RunAnatomyQuery(anatomy_query, out, err);
     return RunDemo(demo, out);
   } catch (const UsageError& e) {
     err << "sclera: " << e.what() << "\n";

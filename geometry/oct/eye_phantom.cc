@@ -1,4 +1,5 @@
 #include "geometry/oct/eye_phantom.h"
+#include "geometry/math/refraction.h"
 
 #include <algorithm>
 #include <atomic>
@@ -395,7 +396,7 @@ double GroupIndex(Tissue t, const OcularMedia& m) {
     case kAqueous:
       return m.aqueous;
     case kIris:
-      return 1.40;
+      return m.iris;
     case kCapsuleAnterior:
     case kLensCortex:
     case kLensNucleus:
@@ -406,24 +407,12 @@ double GroupIndex(Tissue t, const OcularMedia& m) {
     case kChoroid:
     case kSclera:
     case kOrbit:
-      return 1.40;
+      return m.choroid;
     default:
       return m.retina;
   }
 }
 
-// Snell's law for unit direction d meeting a surface of unit normal n (any side).
-Eigen::Vector3d Refract(const Eigen::Vector3d& d, Eigen::Vector3d n, double n1, double n2) {
-  double cos_i = -n.dot(d);
-  if (cos_i < 0.0) {
-    n = -n;
-    cos_i = -cos_i;
-  }
-  const double eta = n1 / n2;
-  const double k = 1.0 - eta * eta * (1.0 - cos_i * cos_i);
-  if (k < 0.0) return d;  // total internal reflection cannot occur here (n2 > n1); keep going
-  return (eta * d + (eta * cos_i - std::sqrt(k)) * n).normalized();
-}
 
 // First intersection t > 0 of the ray o + t·d with the tool (a cylinder of radius r around the
 // axis line, from the tip back beyond the volume, closed by a flat disk at the tip).
@@ -851,8 +840,15 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
     directions << step_x, step_y, step_d;
     sizes = {nx, ny, nd};
   }
-  // Sample k's centre is at depth (k + 0.5)·dd below the plane z = 0.
-  const Eigen::Vector3d volume_origin = origin + Eigen::Vector3d(0, 0, 0.5 * dd);
+  // Sample k's centre is at image depth (k + 0.5)·dd below the plane z = 0, so sample 0's
+  // centre lies 0.5·dd / n below it in the medium the scan starts in (air above a cornea,
+  // vitreous above a retina): that is where the header puts it, and depth below it is image
+  // depth (optical path when optics are on).
+  const double top_index =
+      options.optics ? GroupIndex(options.kind == EyeKind::kAnterior ? kAir : kVitreous,
+                                  options.media)
+                     : 1.0;
+  const Eigen::Vector3d volume_origin = origin + Eigen::Vector3d(0, 0, 0.5 * dd / top_index);
   Volume volume(options.voxel_type, sizes, volume_origin, directions);
   const ScannerModel& sc = options.scanner;
   const auto detect_row = [&](std::int64_t iy) {
@@ -890,8 +886,9 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
   for (SurfaceTruth& s : surfaces) {
     for (HeightMap* h : {&s.geometric, &s.image}) {
       h->origin = volume_origin;
+      const double shift = h == &s.geometric ? 0.5 * dd / top_index : 0.5 * dd;
       for (float& v : h->values) {
-        if (!std::isnan(v)) v -= static_cast<float>(0.5 * dd);
+        if (!std::isnan(v)) v -= static_cast<float>(shift);
       }
     }
     for (std::size_t i = 0; i < s.image.values.size(); ++i) {

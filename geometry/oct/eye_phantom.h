@@ -51,6 +51,8 @@ struct OcularMedia {
   double lens = 1.42;
   double vitreous = 1.336;
   double retina = 1.38;
+  double iris = 1.40;
+  double choroid = 1.40;  ///< choroid and sclera
 };
 
 /// Options of a synthetic eye scan. Sizes and field of view are (lateral x, lateral y, depth);

@@ -59,14 +59,19 @@ RecordedEye LoadRecordedEye(const std::filesystem::path& folder_or_manifest) {
           media.String("depth", {"optical_path", "geometric"}) == "optical_path";
       eye.media.corneal_refraction = media.String("refraction", {"corneal", "none"}) == "corneal";
       const YamlField n = media.Child("group_index");
-      if (n.ExpectMap({"air", "cornea", "aqueous", "lens", "vitreous", "retina"})) {
+      if (n.ExpectMap({"air", "cornea", "aqueous", "lens", "vitreous", "retina", "iris", "choroid"})) {
         OcularMedia& g = eye.media.group_index;
         for (auto [key, value] : {std::pair{"air", &g.air},
                                   {"cornea", &g.cornea},
                                   {"aqueous", &g.aqueous},
                                   {"lens", &g.lens},
                                   {"vitreous", &g.vitreous},
-                                  {"retina", &g.retina}}) {
+                                  {"retina", &g.retina},
+                                  {"iris", &g.iris},
+                                  {"choroid", &g.choroid}}) {
+          // iris and choroid are optional (older manifests): the defaults stand.
+          const bool optional = std::string_view(key) == "iris" || std::string_view(key) == "choroid";
+          if (optional && !n.Has(key)) continue;
           *value = n.Quantity(key, dim::kDimensionless);
           if (std::isfinite(*value) && !(*value >= 1.0 && *value <= 2.0)) {
             n.Child(key).Fail("a group index must lie in [1, 2]");
@@ -148,10 +153,10 @@ void SaveRecordedEyeManifest(const RecordedEye& eye) {
   const OcularMedia& g = eye.media.group_index;
   out += fmt::format(
       "media:\n  depth: {}\n  refraction: {}\n  group_index: {{air: {}, cornea: {}, aqueous: {}, "
-      "lens: {}, vitreous: {}, retina: {}}}\n",
+      "lens: {}, vitreous: {}, retina: {}, iris: {}, choroid: {}}}\n",
       eye.media.depth_is_optical_path ? "optical_path" : "geometric",
       eye.media.corneal_refraction ? "corneal" : "none", g.air, g.cornea, g.aqueous, g.lens,
-      g.vitreous, g.retina);
+      g.vitreous, g.retina, g.iris, g.choroid);
   out += "volumes:\n";
   for (const EyeVolume& v : eye.volumes) {
     out += fmt::format("  - file: {}\n    time: {:.9g} s\n", Relative(v.file, eye.folder), v.time);
@@ -208,7 +213,7 @@ RecordedEye OpenEye(const std::filesystem::path& path, const std::optional<EyeKi
   eye.kind = *kind;
   eye.description = "single volume " + path.filename().string();
   // A bare volume is taken as geometric: every index 1, no refraction.
-  eye.media.group_index = {1.0, 1.0, 1.0, 1.0, 1.0, 1.0};
+  eye.media.group_index = {1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0};
   EyeVolume v;
   v.file = path;
   eye.volumes.push_back(v);

@@ -1,0 +1,167 @@
+#include "engine/cli/anatomy_commands.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <optional>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "engine/cli/cli.h"
+#include "engine/cli/parse.h"
+#include "geometry/anatomy/anatomy_export.h"
+#include "geometry/anatomy/anatomy_model.h"
+#include "geometry/oct/recorded_eye.h"
+#include "geometry/oct/segmentation.h"
+#include "geometry/oct/tool_localization.h"
+#include "geometry/oct/volume_io.h"
+
+namespace sclera::cli {
+namespace {
+
+using Json = nlohmann::ordered_json;
+
+struct Built {
+  RecordedEye eye;
+  std::optional<AnatomyModel> model;
+  std::optional<Occluder> tool;
+};
+
+Built Build(const std::string& path, const std::string& kind_text, int index,
+            double shaft_diameter_mm, double resolution, bool octree, std::ostream& err) {
+  std::optional<EyeKind> kind;
+  if (!kind_text.empty()) {
+    try {
+      kind = EyeKindFromString(kind_text);
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(std::string("--kind: ") + e.what());
+    }
+  }
+  if (!(resolution > 0.0) || !std::isfinite(resolution) || resolution > 1e-3) {
+    throw UsageError(fmt::format("--resolution: {} um is not in (0, 1000]", resolution * 1e6));
+  }
+  if (shaft_diameter_mm < 0.0 || !std::isfinite(shaft_diameter_mm)) {
+    throw UsageError(fmt::format("--shaft-diameter: {} mm is not a diameter", shaft_diameter_mm));
+  }
+  Built b;
+  try {
+    b.eye = OpenEye(path, kind);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(e.what());
+  }
+  if (index < 0 || index >= static_cast<int>(b.eye.volumes.size())) {
+    throw UsageError(fmt::format("--volume: {} is out of range; the eye has {} volume(s)", index,
+                                 b.eye.volumes.size()));
+  }
+  const Volume volume = LoadVolume(b.eye.volumes[static_cast<std::size_t>(index)].file);
+  SegmentationOptions seg;
+  seg.kind = b.eye.kind;
+  seg.axial_resolution = b.eye.scanner.axial_resolution;
+  AnatomyInput input;
+  input.surfaces = SegmentSurfaces(volume, seg);
+  input.volume = &volume;
+  input.kind = b.eye.kind;
+  input.media = b.eye.media;
+  AnatomyOptions options;
+  options.resolution = resolution;
+  options.build_octree = octree;
+  if (shaft_diameter_mm > 0.0) {
+    ToolLocalizationOptions lo;
+    lo.shaft_radius = 0.5e-3 * shaft_diameter_mm;
+    const ToolLocalization r = LocalizeTool(volume, lo);
+    if (r.status == ToolLocalizationStatus::kOk) {
+      b.tool = Occluder{r.p_M_tip, r.z_M_tool, lo.shaft_radius};
+      options.occluders.push_back(*b.tool);
+    } else {
+      err << "sclera: no tool found (" << ToString(r.status)
+          << "); shadows stay unknown from their top\n";
+    }
+  }
+  b.model.emplace(BuildAnatomy(input, options));
+  return b;
+}
+
+Eigen::Vector3d ParsePointMm(const std::string& text) {
+  double x = 0, y = 0, z = 0;
+  char extra = 0;
+  if (std::sscanf(text.c_str(), "%lf,%lf,%lf%c", &x, &y, &z, &extra) != 3 || !std::isfinite(x) ||
+      !std::isfinite(y) || !std::isfinite(z)) {
+    throw UsageError("--point: '" + text + "' is not x,y,z in mm (e.g. 0.1,-0.2,1.5)");
+  }
+  return Eigen::Vector3d(x, y, z) * 1e-3;
+}
+
+}  // namespace
+
+int RunAnatomyBuild(const AnatomyBuildCliOptions& o, std::ostream& out, std::ostream& err) {
+  if (o.out.empty()) throw UsageError("--out: an output folder is needed");
+  const auto start = std::chrono::steady_clock::now();
+  const Built b = Build(o.eye, o.kind, o.volume_index, o.shaft_diameter_mm, o.resolution_um * 1e-6,
+                        true, err);
+  const double build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::filesystem::create_directories(o.out);
+  const std::filesystem::path dir(o.out);
+  std::vector<std::filesystem::path> files = {dir / "anatomy.bt", dir / "anatomy.ot", dir / "anatomy.ply"};
+  WriteOcTreeFile(*b.model, files[0]);
+  WriteOcTreeFile(*b.model, files[1]);
+  WritePly(*b.model, files[2]);
+  for (const auto& f : WriteAnatomyPictures(*b.model, dir)) files.push_back(f);
+  Json labels = Json::array();
+  std::string names;
+  for (Tissue t : b.model->labels()) {
+    labels.push_back(std::string(ToString(t)));
+    names += (names.empty() ? "" : ", ") + std::string(ToString(t));
+  }
+  if (o.json) {
+    Json j;
+    j["kind"] = std::string(ToString(b.eye.kind));
+    j["resolution_um"] = o.resolution_um;
+    j["labels"] = labels;
+    j["leaves"] = b.model->octree_leaf_count();
+    j["memory_bytes"] = b.model->octree_memory_bytes();
+    j["build_s"] = build_s;
+    j["tool_occluder"] = b.tool.has_value();
+    Json list = Json::array();
+    for (const auto& f : files) list.push_back(f.string());
+    j["files"] = list;
+    out << j.dump() << "\n";
+  } else {
+    out << fmt::format("{} anatomy model ({}) at {} um: {} leaves, {:.1f} MB, built in {:.2f} s; "
+                       "written to {}\n",
+                       ToString(b.eye.kind), names, o.resolution_um, b.model->octree_leaf_count(),
+                       b.model->octree_memory_bytes() / 1e6, build_s, o.out);
+  }
+  return kExitOk;
+}
+
+int RunAnatomyQuery(const AnatomyQueryCliOptions& o, std::ostream& out, std::ostream& err) {
+  if (o.points.empty()) throw UsageError("--point: at least one point x,y,z (mm) is needed");
+  std::vector<Eigen::Vector3d> points;
+  for (const std::string& p : o.points) points.push_back(ParsePointMm(p));
+  const Built b = Build(o.eye, o.kind, o.volume_index, o.shaft_diameter_mm, 20e-6, false, err);
+  const std::vector<Tissue> labels = b.model->labels();
+  Json list = Json::array();
+  for (const Eigen::Vector3d& p : points) {
+    Json d = Json::object();
+    std::string text;
+    for (Tissue t : labels) {
+      const LabelDistance ld = b.model->SignedDistance(t, p);
+      if (!std::isfinite(ld.distance)) continue;
+      d[std::string(ToString(t))] = ld.distance * 1e3;
+      text += fmt::format("{}{} {:+.4f}", text.empty() ? "" : ", ", ToString(t), ld.distance * 1e3);
+    }
+    const Tissue at = b.model->LabelAt(p);
+    list.push_back({{"point_mm", Json::array({p.x() * 1e3, p.y() * 1e3, p.z() * 1e3})},
+                    {"label", std::string(ToString(at))},
+                    {"signed_distance_mm", d}});
+    if (!o.json) {
+      out << fmt::format("({:.4f}, {:.4f}, {:.4f}) mm: {}; signed distance [mm]: {}\n", p.x() * 1e3,
+                         p.y() * 1e3, p.z() * 1e3, ToString(at), text);
+    }
+  }
+  if (o.json) out << Json{{"points", list}}.dump() << "\n";
+  return kExitOk;
+}
+
+}  // namespace sclera::cli

@@ -1,0 +1,66 @@
+#pragma once
+
+#include <filesystem>
+#include <vector>
+
+#include "geometry/anatomy/anatomy_model.h"
+
+namespace sclera {
+
+/// Writes the model's occupancy tree (AnatomyModel::octree) for octovis and other OctoMap tools,
+/// in the scan's original M (the tree does not follow Repose; X_MScan says where it is now) at
+/// the tree's resolution; OctoMap files are in metres.
+///  - `.bt`: the tree's binary occupancy (writeBinaryConst: the tree as it is, neither pruned
+///    nor thresholded), every leaf occupied or free as `options().occupied` made it. The label
+///    does not survive (a `.bt` holds one bit per leaf).
+///  - `.ot`: an octomap::ColorOcTree with one node per leaf of the model's tree, at the leaf's
+///    own depth, holding the leaf's log-odds (so AnatomyModel::DecodeLabel gives its label back)
+///    and the label's colour (TissueColour); inner nodes hold the largest log-odds and the mean
+///    colour of their children. Free leaves (fluid) are included: octovis can hide free space.
+/// The extension is matched without regard to case.
+/// @throws std::invalid_argument when the model has no occupancy tree (build_octree false).
+/// @throws std::runtime_error naming the file for any other extension, or when it cannot be
+///         written.
+void WriteOcTreeFile(const AnatomyModel& model, const std::filesystem::path& file);
+
+/// Writes every geometric surface of `model.scan()` as a triangle mesh with vertex colours, as
+/// binary little-endian PLY (MeshLab, CloudCompare, Blender). Coordinates are in mm, in the
+/// model's current M (X_MScan · X_MA · (x_A, y_A, z_A)); a header comment says so and names each
+/// surface with its tissue and its ranges of vertices and faces.
+///
+/// Each grid node where a surface is finite becomes one vertex (surfaces in the scan's order,
+/// nodes in grid order, i fastest, absent nodes skipped), coloured by the tissue the surface
+/// bounds: cornea_anterior and cornea_posterior → cornea, iris_* → iris, lens_* → capsule,
+/// ilm → retina, rpe → choroid (the RPE's inner boundary is the choroid's top in the model, and
+/// so ILM and RPE differ in colour); any other label → unknown. Each grid quad with four finite
+/// corners gives two triangles (split along its (i, j)–(i+1, j+1) diagonal), one with exactly
+/// three finite corners gives one; triangles face up, toward −z_A (the scanner).
+/// @throws std::invalid_argument naming the file and surface for a surface whose size is not
+///         the grid's.
+/// @throws std::runtime_error naming the file when it cannot be written.
+void WritePly(const AnatomyModel& model, const std::filesystem::path& file);
+
+/// Writes PNG pictures of the model's labels for a person to look at, into `dir` (created when
+/// missing), and returns the files written (B-scans first, then the en-face view).
+///  - `labels_bscan_<j>.png` for `bscans` B-scans, grid rows j = round((k + 1)·(ny − 1) /
+///    (bscans + 1)), k = 0 … bscans − 1 (evenly spaced, edges left out; repeated rows written
+///    once): the plane y_A = y_j, x_A to the right, z_A down, each sample coloured by
+///    model.LabelAt of the point (in the current M). Columns are the grid's nodes; depth is
+///    sampled at about the model's resolution over the depth range of all surfaces widened by
+///    10 % of it on each side (z_lo … z_hi).
+///  - `labels_enface.png`: the grid seen from above (x_A to the right, y_A down), each node
+///    coloured by the first label that is not free met going down its column from the top of
+///    the scan's window (z_A = 0): the tissue a tool coming from above would meet first. Surface
+///    depths are tested exactly, the rest at steps of the model's resolution.
+/// Every picture is drawn at its physical aspect ratio, ⌈600 / nx⌉ pixels per grid column (so
+/// nx·⌈600 / nx⌉ pixels wide), the section at the top (a B-scan's is round((z_hi − z_lo) / p)
+/// pixels tall, p = dx / ⌈600 / nx⌉) and below it a strip with a title, a legend of the labels
+/// present (each name in its colour) and a scale bar in mm. The en-face view marks the
+/// B-scans' rows with ticks at its edges.
+/// @throws std::invalid_argument for bscans < 0.
+/// @throws std::runtime_error naming the folder or file when it cannot be created or written.
+std::vector<std::filesystem::path> WriteAnatomyPictures(const AnatomyModel& model,
+                                                        const std::filesystem::path& dir,
+                                                        int bscans = 3);
+
+}  // namespace sclera

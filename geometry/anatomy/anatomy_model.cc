@@ -1,0 +1,607 @@
+#include "geometry/anatomy/anatomy_model.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <utility>
+
+#include <fmt/format.h>
+#include <octomap/OcTree.h>
+
+namespace sclera {
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr float kNaNf = std::numeric_limits<float>::quiet_NaN();
+constexpr float kInff = std::numeric_limits<float>::infinity();
+
+// A tree whose nodes we create directly, top-down: every node is either a leaf holding one
+// label or has all eight children (a pruned tree by construction).
+class LabelTree : public octomap::OcTree {
+ public:
+  using octomap::OcTree::OcTree;
+  octomap::OcTreeNode* EnsureRoot() {
+    if (root == nullptr) {
+      root = new octomap::OcTreeNode();
+      tree_size = 1;
+      size_changed = true;
+    }
+    return root;
+  }
+};
+
+}  // namespace
+
+struct AnatomyModel::Piece {
+  Tissue label = Tissue::kUnknown;
+  bool has_top = false, has_bottom = false;
+  bool outside = false;  // the region beyond what the scan observed laterally
+  std::vector<float> raw_top, raw_bottom;  // per node; NaN: piece absent there
+  std::vector<bool> present;
+  LateralField top, bottom;  // absent nodes filled from the nearest present ones
+  LateralField lateral;      // signed distance to the region (present, or observed for `outside`)
+  // Bounding box in A of the piece where present (for quick lower bounds).
+  Eigen::Vector3d box_min = Eigen::Vector3d::Constant(-kInf);
+  Eigen::Vector3d box_max = Eigen::Vector3d::Constant(kInf);
+};
+
+AnatomyModel::AnatomyModel(const GeometricScan& scan, EyeKind kind, const AnatomyOptions& options)
+    : scan_(scan), kind_(kind), options_(options) {
+  if (!(options_.resolution > 0.0) || !std::isfinite(options_.resolution)) {
+    throw std::invalid_argument("anatomy model: the resolution must be positive");
+  }
+  for (double m : options_.margins) {
+    if (!(m >= 0.0) || !std::isfinite(m)) {
+      throw std::invalid_argument("anatomy model: margins must be finite and ≥ 0");
+    }
+  }
+  if (scan_.grid.size() == 0 || scan_.in_view.size() != static_cast<std::size_t>(scan_.grid.size()) ||
+      scan_.bottom.size() != static_cast<std::size_t>(scan_.grid.size())) {
+    throw std::invalid_argument("anatomy model: the scan's grid is empty or inconsistent");
+  }
+  X_AM_ = scan_.X_MA.inverse();
+  BuildPieces();
+  if (options_.build_octree) BuildOctree();
+}
+
+AnatomyModel::~AnatomyModel() = default;
+AnatomyModel::AnatomyModel(AnatomyModel&&) noexcept = default;
+AnatomyModel& AnatomyModel::operator=(AnatomyModel&&) noexcept = default;
+
+namespace {
+
+// Depth range [z_in, z_out] over which the vertical line (x, y) in A meets the occluder's
+// cylinder (from the tip back); false when it misses.
+bool VerticalHit(const Occluder& o_A, double x, double y, double* z_out) {
+  const Eigen::Vector3d& u = o_A.axis;
+  // Point on the line: q(z) = (x, y, z); w = q − tip = w0 + z·e_z.
+  const Eigen::Vector3d w0(x - o_A.tip.x(), y - o_A.tip.y(), -o_A.tip.z());
+  const Eigen::Vector3d ez = Eigen::Vector3d::UnitZ();
+  // Perpendicular part: w − (w·u)u, linear in z: a0 + z·a1.
+  const Eigen::Vector3d a0 = w0 - w0.dot(u) * u;
+  const Eigen::Vector3d a1 = ez - ez.dot(u) * u;
+  const double A = a1.squaredNorm(), B = 2.0 * a0.dot(a1), C = a0.squaredNorm() - o_A.radius * o_A.radius;
+  double lo = -kInf, hi = kInf;
+  if (A < 1e-18) {
+    if (C > 0.0) return false;
+  } else {
+    const double disc = B * B - 4.0 * A * C;
+    if (disc < 0.0) return false;
+    const double s = std::sqrt(disc);
+    lo = (-B - s) / (2.0 * A);
+    hi = (-B + s) / (2.0 * A);
+  }
+  // Behind the tip: (w0 + z·ez)·u ≤ 0.
+  const double c0 = w0.dot(u), c1 = ez.dot(u);
+  if (std::abs(c1) < 1e-15) {
+    if (c0 > 0.0) return false;
+  } else if (c1 > 0.0) {
+    hi = std::min(hi, -c0 / c1);
+  } else {
+    lo = std::max(lo, -c0 / c1);
+  }
+  if (!(lo <= hi) || !std::isfinite(hi)) return false;
+  *z_out = hi;
+  return true;
+}
+
+}  // namespace
+
+void AnatomyModel::BuildPieces() {
+  const LateralGrid& grid = scan_.grid;
+  const std::int64_t n_nodes = grid.size();
+  const auto surface = [&](const char* label) -> const std::vector<float>* {
+    const GeometricSurface* s = scan_.Find(label);
+    return s == nullptr ? nullptr : &s->z;
+  };
+  const auto value = [](const std::vector<float>* v, std::int64_t n) {
+    return v == nullptr ? kNaNf : (*v)[n];
+  };
+  // Occluders in A.
+  std::vector<Occluder> occluders_A;
+  for (const Occluder& o : options_.occluders) {
+    Occluder a;
+    a.tip = X_AM_ * o.tip;
+    a.axis = (X_AM_.rotation() * o.axis).normalized();
+    a.radius = o.radius;
+    occluders_A.push_back(a);
+  }
+  const auto occluder_bottom = [&](std::int64_t n, float below) -> float {
+    double deepest = -kInf;
+    const double x = grid.X(n % grid.nx), y = grid.Y(n / grid.nx);
+    for (const Occluder& o : occluders_A) {
+      double z = 0.0;
+      if (VerticalHit(o, x, y, &z)) deepest = std::max(deepest, z);
+    }
+    return deepest > static_cast<double>(below) ? static_cast<float>(deepest) : kNaNf;
+  };
+
+  struct Spec {
+    Tissue label;
+    bool top, bottom;
+  };
+  std::vector<Spec> specs;
+  if (kind_ == EyeKind::kAnterior) {
+    specs = {{Tissue::kAir, false, true},     {Tissue::kCornea, true, true},
+             {Tissue::kAqueous, true, true},  {Tissue::kIris, true, true},
+             {Tissue::kCapsule, true, true},  {Tissue::kLens, true, true},
+             {Tissue::kCapsule, true, true},  {Tissue::kVitreous, true, true},
+             {Tissue::kUnknown, true, false}};
+  } else {
+    specs = {{Tissue::kUnknown, false, true}, {Tissue::kVitreous, true, true},
+             {Tissue::kRetina, true, true},   {Tissue::kChoroid, true, true},
+             {Tissue::kUnknown, true, false}};
+  }
+  const std::size_t n_pieces = specs.size();
+  std::vector<std::vector<float>> tops(n_pieces, std::vector<float>(n_nodes, kNaNf));
+  std::vector<std::vector<float>> bottoms(n_pieces, std::vector<float>(n_nodes, kNaNf));
+  std::vector<bool> observed(n_nodes, false);
+  const float ta = static_cast<float>(options_.anterior_capsule_thickness);
+  const float tp = static_cast<float>(options_.posterior_capsule_thickness);
+  const float iris_t = static_cast<float>(options_.hidden_iris_thickness);
+
+  const auto set = [&](std::size_t piece, std::int64_t n, float top, float bottom) {
+    if (!(top < bottom)) return;  // empty (or NaN)
+    tops[piece][n] = top;
+    bottoms[piece][n] = bottom;
+  };
+  if (kind_ == EyeKind::kAnterior) {
+    const auto *ca = surface("cornea_anterior"), *cp = surface("cornea_posterior"),
+               *ia = surface("iris_anterior"), *ip = surface("iris_posterior"),
+               *la = surface("lens_anterior"), *lp = surface("lens_posterior");
+    for (std::int64_t n = 0; n < n_nodes; ++n) {
+      const float CA = value(ca, n), CP = value(cp, n), IA = value(ia, n), IP = value(ip, n),
+                  LA = value(la, n), LP = value(lp, n), bottom = scan_.bottom[n];
+      if (!scan_.in_view[n] || !std::isfinite(CA)) continue;  // not observed
+      observed[n] = true;
+      float unknown_from = CA;
+      set(0, n, -kInff, CA);
+      if (std::isfinite(CP)) {
+        set(1, n, CA, CP);
+        unknown_from = CP;
+        if (std::isfinite(IA) && IA > CP) {
+          set(2, n, CP, IA);
+          const float iris_bottom = std::isfinite(IP) && IP > IA ? IP : IA + iris_t;
+          set(3, n, IA, iris_bottom);
+          unknown_from = iris_bottom;
+        } else if (std::isfinite(LA) && LA > CP) {
+          set(2, n, CP, LA);
+          set(4, n, LA, LA + ta);
+          unknown_from = LA + ta;
+          if (std::isfinite(LP) && LP - tp > LA + ta) {
+            set(5, n, LA + ta, LP - tp);
+            set(6, n, LP - tp, LP);
+            unknown_from = LP;
+            if (std::isfinite(bottom) && bottom > LP) {
+              set(7, n, LP, bottom);
+              unknown_from = bottom;
+            }
+          }
+        } else {
+          const float tool_bottom = occluder_bottom(n, CP);
+          if (std::isfinite(tool_bottom)) {
+            set(2, n, CP, tool_bottom);
+            unknown_from = tool_bottom;
+          }
+        }
+      } else {
+        // The endothelium is hidden: below the corneal surface nothing is known.
+      }
+      set(8, n, unknown_from, kInff);
+    }
+  } else {
+    const auto *ilm = surface("ilm"), *rpe = surface("rpe");
+    for (std::int64_t n = 0; n < n_nodes; ++n) {
+      if (!scan_.in_view[n]) continue;
+      observed[n] = true;
+      const float I = value(ilm, n), R = value(rpe, n), bottom = scan_.bottom[n];
+      set(0, n, -kInff, 0.0f);
+      float unknown_from = 0.0f;
+      if (std::isfinite(I) && I > 0.0f) {
+        set(1, n, 0.0f, I);
+        unknown_from = I;
+        if (std::isfinite(R) && R > I) {
+          set(2, n, I, R);
+          unknown_from = R;
+          if (std::isfinite(bottom) && bottom > R) {
+            set(3, n, R, bottom);
+            unknown_from = bottom;
+          }
+        }
+      } else {
+        const float tool_bottom = occluder_bottom(n, 0.0f);
+        if (std::isfinite(tool_bottom)) {
+          set(1, n, 0.0f, tool_bottom);
+          unknown_from = tool_bottom;
+        }
+      }
+      set(4, n, unknown_from, kInff);
+    }
+  }
+
+  const double node_half = 0.5 * std::max(grid.dx, grid.dy);
+  for (std::size_t k = 0; k < n_pieces; ++k) {
+    Piece piece;
+    piece.label = specs[k].label;
+    piece.has_top = specs[k].top;
+    piece.has_bottom = specs[k].bottom;
+    piece.present.assign(n_nodes, false);
+    bool any = false;
+    double zmin = kInf, zmax = -kInf, xmin = kInf, xmax = -kInf, ymin = kInf, ymax = -kInf;
+    for (std::int64_t n = 0; n < n_nodes; ++n) {
+      if (std::isnan(tops[k][n])) continue;
+      piece.present[n] = true;
+      any = true;
+      zmin = std::min(zmin, static_cast<double>(tops[k][n]));
+      zmax = std::max(zmax, static_cast<double>(bottoms[k][n]));
+      const double x = grid.X(n % grid.nx), y = grid.Y(n / grid.nx);
+      xmin = std::min(xmin, x);
+      xmax = std::max(xmax, x);
+      ymin = std::min(ymin, y);
+      ymax = std::max(ymax, y);
+    }
+    if (!any) continue;
+    piece.box_min = Eigen::Vector3d(xmin - node_half, ymin - node_half, zmin);
+    piece.box_max = Eigen::Vector3d(xmax + node_half, ymax + node_half, zmax);
+    std::vector<float> filled_top = tops[k], filled_bottom = bottoms[k];
+    for (std::int64_t n = 0; n < n_nodes; ++n) {
+      if (!piece.present[n]) filled_top[n] = filled_bottom[n] = kNaNf;
+    }
+    if (piece.has_top) piece.top = LateralField(grid, FillAbsent(grid, filled_top));
+    if (piece.has_bottom) piece.bottom = LateralField(grid, FillAbsent(grid, filled_bottom));
+    piece.lateral = LateralField(grid, SignedRegionDistance(grid, piece.present));
+    piece.raw_top = std::move(tops[k]);
+    piece.raw_bottom = std::move(bottoms[k]);
+    pieces_.push_back(std::move(piece));
+  }
+  // What the scan did not observe laterally (and everything beyond its grid).
+  {
+    Piece outside;
+    outside.label = Tissue::kUnknown;
+    outside.outside = true;
+    outside.present.resize(n_nodes);
+    bool any_observed = false;
+    for (std::int64_t n = 0; n < n_nodes; ++n) {
+      outside.present[n] = !observed[n];
+      any_observed = any_observed || observed[n];
+    }
+    if (!any_observed) throw std::invalid_argument("anatomy model: the scan observed nothing");
+    outside.lateral = LateralField(grid, SignedRegionDistance(grid, observed));
+    pieces_.push_back(std::move(outside));
+  }
+  for (std::size_t k = 0; k < pieces_.size(); ++k) {
+    pieces_of_[static_cast<int>(pieces_[k].label)].push_back(static_cast<int>(k));
+  }
+}
+
+std::vector<Tissue> AnatomyModel::labels() const {
+  std::vector<Tissue> out;
+  for (Tissue t : kAllTissues) {
+    if (!pieces_of_[static_cast<int>(t)].empty()) out.push_back(t);
+  }
+  return out;
+}
+
+void AnatomyModel::Repose(const RigidTransform& X_MnewM) {
+  X_M_scan_ = X_MnewM * X_M_scan_;
+  X_AM_ = (X_M_scan_ * scan_.X_MA).inverse();
+}
+
+double AnatomyModel::PieceDistance(const Piece& piece, const Eigen::Vector3d& p_A,
+                                   Eigen::Vector3d* gradient_A) const {
+  const LateralGrid& grid = scan_.grid;
+  // Lateral term: the region's signed distance, continued beyond the grid by the distance to it.
+  const double x_last = grid.X(grid.nx - 1), y_last = grid.Y(grid.ny - 1);
+  const double xc = std::clamp(p_A.x(), grid.x0, x_last);
+  const double yc = std::clamp(p_A.y(), grid.y0, y_last);
+  const Eigen::Vector2d off(p_A.x() - xc, p_A.y() - yc);
+  const double off_norm = off.norm();
+  Eigen::Vector2d g_lat;
+  double lateral = piece.lateral.Sample(xc, yc, &g_lat) + off_norm;
+  if (off_norm > 0.0) g_lat += off / off_norm;
+  if (piece.outside) {
+    lateral = -lateral;
+    g_lat = -g_lat;
+  }
+  double best = lateral;
+  Eigen::Vector3d best_g(g_lat.x(), g_lat.y(), 0.0);
+  if (piece.has_top) {
+    Eigen::Vector3d g;
+    const double d = SignedDistanceToSurface(piece.top, p_A, &g);
+    if (d > best) {
+      best = d;
+      best_g = g;
+    }
+  }
+  if (piece.has_bottom) {
+    Eigen::Vector3d g;
+    const double d = -SignedDistanceToSurface(piece.bottom, p_A, &g);
+    if (d > best) {
+      best = d;
+      best_g = -g;
+    }
+  }
+  if (gradient_A != nullptr) {
+    const double norm = best_g.norm();
+    *gradient_A = norm > 0.0 ? Eigen::Vector3d(best_g / norm) : best_g;
+  }
+  return best;
+}
+
+namespace {
+// Distance from p to an axis-aligned box (0 inside): a lower bound of the distance to anything
+// inside it.
+double BoxDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
+  const Eigen::Vector3d d = (lo - p).cwiseMax(p - hi).cwiseMax(0.0);
+  return d.norm();
+}
+}  // namespace
+
+LabelDistance AnatomyModel::SignedDistance(Tissue label, const Eigen::Vector3d& p_M) const {
+  const Eigen::Vector3d p_A = X_AM_ * p_M;
+  LabelDistance out;
+  out.distance = kInf;
+  for (int k : pieces_of_[static_cast<int>(label)]) {
+    const Piece& piece = pieces_[k];
+    if (!piece.outside && BoxDistance(p_A, piece.box_min, piece.box_max) >= out.distance) continue;
+    Eigen::Vector3d g;
+    const double d = PieceDistance(piece, p_A, &g);
+    if (d < out.distance) {
+      out.distance = d;
+      out.gradient_M = g;
+    }
+  }
+  // Gradients are directions: rotate from A to M.
+  out.gradient_M = (X_M_scan_.rotation() * scan_.X_MA.rotation()) * out.gradient_M;
+  return out;
+}
+
+void AnatomyModel::SignedDistances(const Eigen::Vector3d& p_M,
+                                   std::array<LabelDistance, kNumTissues>* out) const {
+  for (Tissue t : kAllTissues) (*out)[static_cast<int>(t)] = SignedDistance(t, p_M);
+}
+
+double AnatomyModel::MarginDistance(const Eigen::Vector3d& p_M, TissueSet labels, Tissue* nearest,
+                                    Eigen::Vector3d* gradient_M) const {
+  const Eigen::Vector3d p_A = X_AM_ * p_M;
+  double best = kInf;
+  Tissue best_label = Tissue::kUnknown;
+  Eigen::Vector3d best_g = Eigen::Vector3d::Zero();
+  for (std::size_t k = 0; k < pieces_.size(); ++k) {
+    const Piece& piece = pieces_[k];
+    if (!labels.contains(piece.label)) continue;
+    const double margin = options_.margins[static_cast<int>(piece.label)];
+    if (!piece.outside && BoxDistance(p_A, piece.box_min, piece.box_max) - margin >= best) continue;
+    Eigen::Vector3d g;
+    const double d = PieceDistance(piece, p_A, gradient_M != nullptr ? &g : nullptr) - margin;
+    if (d < best) {
+      best = d;
+      best_label = piece.label;
+      if (gradient_M != nullptr) best_g = g;
+    }
+  }
+  if (nearest != nullptr) *nearest = best_label;
+  if (gradient_M != nullptr) {
+    *gradient_M = (X_M_scan_.rotation() * scan_.X_MA.rotation()) * best_g;
+  }
+  return best;
+}
+
+Tissue AnatomyModel::LabelAt(const Eigen::Vector3d& p_M) const {
+  const Eigen::Vector3d p_A = X_AM_ * p_M;
+  const LateralGrid& grid = scan_.grid;
+  const double u = (p_A.x() - grid.x0) / grid.dx, v = (p_A.y() - grid.y0) / grid.dy;
+  const std::int64_t i = std::llround(u), j = std::llround(v);
+  if (!(u > -0.5 && v > -0.5) || i >= grid.nx || j >= grid.ny || i < 0 || j < 0) {
+    return Tissue::kUnknown;
+  }
+  const std::int64_t n = grid.Index(i, j);
+  Tissue best = Tissue::kUnknown;
+  int best_priority = -1;
+  for (const Piece& piece : pieces_) {
+    if (piece.outside || !piece.present[n]) continue;
+    const double top = piece.has_top ? piece.top.Sample(p_A.x(), p_A.y()) : -kInf;
+    const double bottom = piece.has_bottom ? piece.bottom.Sample(p_A.x(), p_A.y()) : kInf;
+    if (p_A.z() >= top && p_A.z() < bottom && VoxelPriority(piece.label) > best_priority) {
+      best = piece.label;
+      best_priority = VoxelPriority(piece.label);
+    }
+  }
+  return best;
+}
+
+float AnatomyModel::EncodeLabel(Tissue t, bool occupied) {
+  const float code = 1.0f + 0.125f * static_cast<float>(static_cast<int>(t));
+  return occupied ? code : -code;
+}
+
+Tissue AnatomyModel::DecodeLabel(float log_odds) {
+  const int code = static_cast<int>(std::lround((std::abs(log_odds) - 1.0f) / 0.125f));
+  return code >= 0 && code < kNumTissues ? static_cast<Tissue>(code) : Tissue::kUnknown;
+}
+
+void AnatomyModel::BuildOctree() {
+  auto tree = std::make_shared<LabelTree>(options_.resolution);
+  const LateralGrid& grid = scan_.grid;
+  const Eigen::Matrix3d R_AM = scan_.X_MA.rotation().transpose();
+  const Eigen::Vector3d p_AM = -(R_AM * scan_.X_MA.translation());
+  const double x_last = grid.X(grid.nx - 1), y_last = grid.Y(grid.ny - 1);
+  const double hx = 0.5 * grid.dx, hy = 0.5 * grid.dy;
+  const Eigen::Vector3d abs_row0 = R_AM.row(0).cwiseAbs(), abs_row1 = R_AM.row(1).cwiseAbs(),
+                        abs_row2 = R_AM.row(2).cwiseAbs();
+
+  // Classify the cube of half-size h at centre c (scan M): the label covering all of it, or
+  // (mixed) the highest-priority label it touches.
+  const auto classify = [&](const Eigen::Vector3d& c_M, double h, Tissue* label) -> bool {
+    const Eigen::Vector3d c = R_AM * c_M + p_AM;
+    const Eigen::Vector3d e(h * abs_row0.sum(), h * abs_row1.sum(), h * abs_row2.sum());
+    const double x0 = c.x() - e.x(), x1 = c.x() + e.x(), y0 = c.y() - e.y(), y1 = c.y() + e.y();
+    const double z0 = c.z() - e.z(), z1 = c.z() + e.z();
+    // Beyond the grid (by more than half a node) counts as the unobserved outside.
+    const bool beyond = x0 < grid.x0 - hx || x1 > x_last + hx || y0 < grid.y0 - hy || y1 > y_last + hy;
+    const bool all_beyond = x1 < grid.x0 - hx || x0 > x_last + hx || y1 < grid.y0 - hy || y0 > y_last + hy;
+    if (all_beyond) {
+      *label = Tissue::kUnknown;
+      return true;
+    }
+    const std::int64_t i0 = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::floor((x0 - grid.x0) / grid.dx)), 0, grid.nx - 1);
+    const std::int64_t i1 = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::ceil((x1 - grid.x0) / grid.dx)), 0, grid.nx - 1);
+    const std::int64_t j0 = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::floor((y0 - grid.y0) / grid.dy)), 0, grid.ny - 1);
+    const std::int64_t j1 = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::ceil((y1 - grid.y0) / grid.dy)), 0, grid.ny - 1);
+    int best_priority = -1;
+    Tissue best = Tissue::kUnknown;
+    int touching = 0;
+    Tissue first_touch = Tissue::kUnknown;
+    bool all_same = true;
+    const auto touch = [&](Tissue t) {
+      if (touching == 0) first_touch = t;
+      else if (t != first_touch) all_same = false;
+      ++touching;
+      if (VoxelPriority(t) > best_priority) {
+        best_priority = VoxelPriority(t);
+        best = t;
+      }
+    };
+    const Piece& outside = pieces_.back();
+    bool outside_touch = beyond;
+    bool outside_all = true;
+    for (std::int64_t j = j0; j <= j1; ++j) {
+      for (std::int64_t i = i0; i <= i1; ++i) {
+        const bool in = outside.present[grid.Index(i, j)];
+        outside_touch = outside_touch || in;
+        outside_all = outside_all && in;
+      }
+    }
+    if (outside_all) {
+      *label = Tissue::kUnknown;
+      return true;
+    }
+    if (outside_touch) touch(Tissue::kUnknown);
+    for (std::size_t k = 0; k + 1 < pieces_.size(); ++k) {
+      const Piece& piece = pieces_[k];
+      if (piece.box_max.z() < z0 || piece.box_min.z() > z1) continue;
+      bool overlap = false, cover = !beyond;
+      for (std::int64_t j = j0; j <= j1 && (cover || !overlap); ++j) {
+        for (std::int64_t i = i0; i <= i1; ++i) {
+          const std::int64_t n = grid.Index(i, j);
+          const float top = piece.raw_top[n], bottom = piece.raw_bottom[n];
+          if (std::isnan(top)) {
+            cover = false;
+            continue;
+          }
+          if (top < z1 && bottom > z0) overlap = true;
+          if (!(top <= z0 && bottom >= z1)) cover = false;
+        }
+      }
+      if (cover) {
+        *label = piece.label;
+        return true;
+      }
+      if (overlap) touch(piece.label);
+    }
+    *label = best;
+    return touching > 0 && all_same;
+  };
+
+  // The scanned slab in A: the grid's footprint between the shallowest surface and the deepest
+  // sample. Full resolution is spent only within 1 mm of it; farther out (the air above a
+  // cornea, the field of view's edges extended up and down) cells stop at ≥ 0.3 mm, where a
+  // cell straddling two labels takes the higher-priority one (so unknown wins over air: never
+  // optimistic); beyond 50 mm from it everything is unknown.
+  double slab_top = 0.0, slab_bottom = 0.0;
+  {
+    float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+    for (const GeometricSurface& s : scan_.surfaces) {
+      for (float z : s.z) {
+        if (std::isfinite(z)) lo = std::min(lo, z);
+      }
+    }
+    for (float z : scan_.bottom) {
+      if (std::isfinite(z)) hi = std::max(hi, z);
+    }
+    slab_top = std::isfinite(lo) ? std::min(0.0, static_cast<double>(lo)) : 0.0;
+    slab_bottom = std::isfinite(hi) ? static_cast<double>(hi) : slab_top;
+  }
+  const Eigen::Vector3d slab_lo(grid.x0 - hx, grid.y0 - hy, slab_top);
+  const Eigen::Vector3d slab_hi(x_last + hx, y_last + hy, slab_bottom);
+  const unsigned max_depth = tree->getTreeDepth();
+  unsigned coarse_depth = max_depth;
+  while (coarse_depth > 0 && tree->getNodeSize(coarse_depth) < 0.3e-3) --coarse_depth;
+  const auto slab_distance = [&](const Eigen::Vector3d& c_M, double h) {
+    const Eigen::Vector3d c = R_AM * c_M + p_AM;
+    const Eigen::Vector3d e(h * abs_row0.sum(), h * abs_row1.sum(), h * abs_row2.sum());
+    const Eigen::Vector3d gap = (slab_lo - (c + e)).cwiseMax((c - e) - slab_hi).cwiseMax(0.0);
+    return gap.norm();
+  };
+
+  const TissueSet occupied = options_.occupied;
+  const auto recurse = [&](auto&& self, octomap::OcTreeNode* node, const Eigen::Vector3d& c,
+                           double h, unsigned depth) -> void {
+    Tissue label = Tissue::kUnknown;
+    const double gap = slab_distance(c, h);
+    const bool homogeneous = gap > 50e-3 || classify(c, h, &label);
+    const unsigned depth_limit = gap > 1e-3 ? coarse_depth : max_depth;
+    if (homogeneous || depth >= depth_limit) {
+      node->setLogOdds(EncodeLabel(label, occupied.contains(label)));
+      return;
+    }
+    float first = 0.0f;
+    bool same = true;
+    for (unsigned i = 0; i < 8; ++i) {
+      octomap::OcTreeNode* child = tree->createNodeChild(node, i);
+      const Eigen::Vector3d cc(c.x() + ((i & 1) ? 0.5 : -0.5) * h, c.y() + ((i & 2) ? 0.5 : -0.5) * h,
+                               c.z() + ((i & 4) ? 0.5 : -0.5) * h);
+      self(self, child, cc, 0.5 * h, depth + 1);
+      const bool leaf = !tree->nodeHasChildren(child);
+      if (i == 0) first = child->getLogOdds();
+      same = same && leaf && child->getLogOdds() == first;
+    }
+    if (same) {
+      tree->pruneNode(node);  // eight equal leaves: one leaf with their value
+    } else {
+      node->setLogOdds(node->getMaxChildLogOdds());
+    }
+  };
+  const double root_half = tree->getNodeSize(0) * 0.5;
+  // octomap's root is centred on the origin of its key space (coordinate 0).
+  recurse(recurse, tree->EnsureRoot(), Eigen::Vector3d::Zero(), root_half, 0);
+  octree_ = std::move(tree);
+}
+
+std::size_t AnatomyModel::octree_leaf_count() const {
+  return octree_ ? octree_->getNumLeafNodes() : 0;
+}
+
+std::size_t AnatomyModel::octree_memory_bytes() const {
+  return octree_ ? octree_->memoryUsage() : 0;
+}
+
+AnatomyModel BuildAnatomy(const AnatomyInput& input, const AnatomyOptions& options) {
+  if (input.volume == nullptr) throw std::invalid_argument("BuildAnatomy: no volume");
+  const GeometricScan scan = CorrectOptics(input.surfaces, *input.volume, input.kind, input.media);
+  return AnatomyModel(scan, input.kind, options);
+}
+
+}  // namespace sclera

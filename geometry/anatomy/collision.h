@@ -1,0 +1,113 @@
+#pragma once
+
+#include <array>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "geometry/anatomy/anatomy_model.h"
+#include "geometry/anatomy/tissue.h"
+#include "geometry/anatomy/tool_description.h"
+#include "geometry/kinematics/calibrated_arm.h"
+#include "geometry/math/rigid_transform.h"
+
+namespace sclera {
+
+/// The incision: a ball of `radius` around `p_M` on the eye wall. Any part of a tool's shaft
+/// (the parts whose axis lies on the tool axis) inside it is exempt from collision there, and
+/// only there.
+struct IncisionPort {
+  Eigen::Vector3d p_M = Eigen::Vector3d::Zero();
+  double radius = 0.0;
+};
+
+/// Clearance of the tool to one label: min over the tool of (signed distance − the part's
+/// bounding radius), the margin not subtracted. +∞ when the label is absent.
+struct LabelClearance {
+  double clearance = std::numeric_limits<double>::infinity();  ///< [m]
+  Eigen::Vector3d tool_point_M = Eigen::Vector3d::Zero();  ///< on the part's axis, where it is least
+  /// Unit direction in M in which moving that tool point increases the clearance fastest.
+  Eigen::Vector3d gradient_M = Eigen::Vector3d::Zero();
+  /// The nearest point of the label (tool point − (clearance + radius) · gradient).
+  Eigen::Vector3d tissue_point_M = Eigen::Vector3d::Zero();
+  int part = -1;  ///< index into ToolDescription::parts
+};
+
+/// What a motion check found.
+struct MotionCheck {
+  bool valid = true;
+  double s = 1.0;                  ///< where along the motion (0…1) it first failed
+  Tissue label = Tissue::kUnknown;  ///< the label whose margin it broke
+  double margin_distance = 0.0;    ///< clearance − margin there [m] (< 0)
+  int evaluations = 0;             ///< poses evaluated
+};
+
+/// Collision and clearance of one tool against an anatomy model. Each tool part is bounded by
+/// the capsule of its axis segment and BoundingRadius (a cylinder's flat end is rounded
+/// outward: conservative by at most its radius beyond the end). Distances come from the model's
+/// distance field (never optimistic); yes/no contact from FCL against the occupancy tree.
+/// Construct once; the distance queries do not allocate, and all queries may run on several
+/// threads at once.
+class ToolCollisionChecker {
+ public:
+  /// @param obstacles labels the tool must not touch (and keep each label's margin from).
+  ToolCollisionChecker(const AnatomyModel& model, const ToolDescription& tool,
+                       std::optional<IncisionPort> port = std::nullopt,
+                       TissueSet obstacles = TissueSet::Obstacles());
+  ~ToolCollisionChecker();
+  ToolCollisionChecker(const ToolCollisionChecker&) = delete;
+  ToolCollisionChecker& operator=(const ToolCollisionChecker&) = delete;
+
+  [[nodiscard]] const AnatomyModel& model() const { return model_; }
+  [[nodiscard]] const ToolDescription& tool() const { return tool_; }
+  [[nodiscard]] TissueSet obstacles() const { return obstacles_; }
+
+  /// True when every part keeps at least each obstacle label's margin (the port exempting the
+  /// shaft). `violated` receives the first label found too close. Early exit; no allocation.
+  [[nodiscard]] bool IsValid(const RigidTransform& X_MT, Tissue* violated = nullptr) const;
+  /// min over parts and obstacle labels of (clearance − margin) [m]; < 0 when invalid.
+  [[nodiscard]] double MarginDistance(const RigidTransform& X_MT, Tissue* nearest = nullptr) const;
+  /// Clearance to every label (indexed by Tissue), with the nearest points and gradients.
+  void Clearance(const RigidTransform& X_MT, std::array<LabelClearance, kNumTissues>* out) const;
+  /// Geometric contact (no margin) between the tool's capsules and the occupied voxels of the
+  /// model's tree (AnatomyOptions::occupied, not this checker's obstacles), by FCL. Voxels are
+  /// labelled conservatively (a voxel touched by a tissue holds it), so contact may be reported
+  /// up to a voxel early. `label` receives the label of a voxel touched. Needs the tree.
+  /// @throws std::logic_error when the model was built without its occupancy tree.
+  [[nodiscard]] bool InCollision(const RigidTransform& X_MT, Tissue* label = nullptr) const;
+
+  /// Continuous check of the joint-space motion q(s) = q0 + s·(q1 − q0), s ∈ [0, 1], at a fixed
+  /// stage reading: conservative advancement — from each checked pose the next is at most as
+  /// far (largest displacement of any part's capsule, with 25 % to spare for the path's
+  /// curvature) as the clearance left above the margin, so no membrane thinner than a step can
+  /// be crossed unseen. Fails where clearance − margin drops below `tolerance`.
+  [[nodiscard]] MotionCheck CheckMotion(const CalibratedArm& arm, const JointVector& q0,
+                                        const JointVector& q1, const Eigen::Vector3d& stage_reading,
+                                        double tolerance = 0.5e-6) const;
+
+ private:
+  struct Capsule {
+    Eigen::Vector3d a_T, b_T;  // axis segment in T
+    double radius = 0.0;
+    int part = 0;
+    bool on_axis = false;  // part of the shaft: the port exempts it
+  };
+  // The capsule's segment in M after the port's exemption: up to two pieces.
+  int Pieces(const Capsule& c, const RigidTransform& X_MT, Eigen::Vector3d (*ends)[2]) const;
+  // min over the segment of (MarginDistance over `labels` − radius), early exit below `stop`.
+  double SegmentMinimum(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double radius,
+                        TissueSet labels, bool with_margin, double stop, Tissue* label,
+                        Eigen::Vector3d* point, Eigen::Vector3d* gradient) const;
+
+  const AnatomyModel& model_;
+  ToolDescription tool_;
+  std::optional<IncisionPort> port_;
+  TissueSet obstacles_;
+  std::vector<Capsule> capsules_;
+  struct Fcl;
+  std::unique_ptr<Fcl> fcl_;
+};
+
+}  // namespace sclera
