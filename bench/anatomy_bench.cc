@@ -98,17 +98,20 @@ Scene& SceneOf(EyeKind kind) {
   const auto make = [](EyeKind k) {
     const AnatomyModel& model = Model(k);
     const std::filesystem::path tools = std::filesystem::path(SCLERA_DATA_DIR) / "tools";
-    const ToolDescription tool =
-        LoadToolDescription(tools / (k == EyeKind::kPosterior ? "nanocannula_48g.yaml" : "ia_handpiece.yaml"));
+    const ToolDescription tool = LoadToolDescription(
+        tools / (k == EyeKind::kPosterior ? "nanocannula_48g.yaml" : "ia_handpiece.yaml"));
     TissueSet obstacles = TissueSet::Obstacles();
     obstacles.erase(Tissue::kUnknown);
     // Over the centre column, 1 mm above the first tissue met going down (the ILM / the lens).
-    const Eigen::Vector3d centre = model.scan().X_MA *
-                                   Eigen::Vector3d(model.scan().grid.X(model.scan().grid.nx / 2),
-                                                   model.scan().grid.Y(model.scan().grid.ny / 2), 0.0);
-    const GeometricSurface* s = model.scan().Find(k == EyeKind::kPosterior ? "ilm" : "lens_anterior");
-    const float z = s->z[model.scan().grid.Index(model.scan().grid.nx / 2, model.scan().grid.ny / 2)];
-    const RigidTransform X_MT(Eigen::Matrix3d::Identity(), centre + Eigen::Vector3d(0, 0, z - 1.0 * kMm));
+    const Eigen::Vector3d centre =
+        model.scan().X_MA * Eigen::Vector3d(model.scan().grid.X(model.scan().grid.nx / 2),
+                                            model.scan().grid.Y(model.scan().grid.ny / 2), 0.0);
+    const GeometricSurface* s =
+        model.scan().Find(k == EyeKind::kPosterior ? "ilm" : "lens_anterior");
+    const float z =
+        s->z[model.scan().grid.Index(model.scan().grid.nx / 2, model.scan().grid.ny / 2)];
+    const RigidTransform X_MT(Eigen::Matrix3d::Identity(),
+                              centre + Eigen::Vector3d(0, 0, z - 1.0 * kMm));
     return new Scene{model, ToolCollisionChecker(model, tool, std::nullopt, obstacles), X_MT};
   };
   static Scene* posterior = make(EyeKind::kPosterior);
@@ -165,7 +168,8 @@ void BM_MotionCheck1mm(benchmark::State& state) {
   // The RCM 8 mm above the start pose, on the tool axis.
   const double d3 = 8 * kMm;
   const CalibratedArm arm(robot, Calibration::Nominal(robot, "left",
-                                                      RigidTransform(scene.X_MT.translation() - Eigen::Vector3d(0, 0, d3))));
+                                                      RigidTransform(scene.X_MT.translation() -
+                                                                     Eigen::Vector3d(0, 0, d3))));
   const JointVector q0(0, 0, d3, 0), q1(0, 0, d3 + 0.9 * kMm, 0);
   MotionCheck m;
   for (auto _ : state) {

@@ -97,12 +97,14 @@ Eigen::Vector3d ParsePointMm(const std::string& text) {
 int RunAnatomyBuild(const AnatomyBuildCliOptions& o, std::ostream& out, std::ostream& err) {
   if (o.out.empty()) throw UsageError("--out: an output folder is needed");
   const auto start = std::chrono::steady_clock::now();
-  const Built b = Build(o.eye, o.kind, o.volume_index, o.shaft_diameter_mm, o.resolution_um * 1e-6,
-                        true, err);
-  const double build_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const Built b =
+      Build(o.eye, o.kind, o.volume_index, o.shaft_diameter_mm, o.resolution_um * 1e-6, true, err);
+  const double build_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::filesystem::create_directories(o.out);
   const std::filesystem::path dir(o.out);
-  std::vector<std::filesystem::path> files = {dir / "anatomy.bt", dir / "anatomy.ot", dir / "anatomy.ply"};
+  std::vector<std::filesystem::path> files = {dir / "anatomy.bt", dir / "anatomy.ot",
+                                              dir / "anatomy.ply"};
   WriteOcTreeFile(*b.model, files[0]);
   WriteOcTreeFile(*b.model, files[1]);
   WritePly(*b.model, files[2]);
@@ -127,10 +129,11 @@ int RunAnatomyBuild(const AnatomyBuildCliOptions& o, std::ostream& out, std::ost
     j["files"] = list;
     out << j.dump() << "\n";
   } else {
-    out << fmt::format("{} anatomy model ({}) at {} um: {} leaves, {:.1f} MB, built in {:.2f} s; "
-                       "written to {}\n",
-                       ToString(b.eye.kind), names, o.resolution_um, b.model->octree_leaf_count(),
-                       b.model->octree_memory_bytes() / 1e6, build_s, o.out);
+    out << fmt::format(
+        "{} anatomy model ({}) at {} um: {} leaves, {:.1f} MB, built in {:.2f} s; "
+        "written to {}\n",
+        ToString(b.eye.kind), names, o.resolution_um, b.model->octree_leaf_count(),
+        b.model->octree_memory_bytes() / 1e6, build_s, o.out);
   }
   return kExitOk;
 }

@@ -4,8 +4,8 @@
 
 #include <CLI/CLI.hpp>
 
-#include "engine/cli/commands.h"
 #include "engine/cli/anatomy_commands.h"
+#include "engine/cli/commands.h"
 #include "engine/cli/oct_commands.h"
 #include "engine/cli/parse.h"
 #include "geometry/io/yaml_reader.h"
@@ -111,7 +111,8 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
       "build", "Segment an eye and write its anatomy model (.bt, .ot, PLY, pictures)");
   build_cmd->add_option("eye", anatomy_build.eye, "A volume file or a recorded-eye folder")
       ->required();
-  build_cmd->add_option("--kind", anatomy_build.kind, "anterior or posterior (for a single volume)");
+  build_cmd->add_option("--kind", anatomy_build.kind,
+                        "anterior or posterior (for a single volume)");
   build_cmd->add_option("--volume", anatomy_build.volume_index, "Which volume of a recorded eye");
   build_cmd->add_option("--out", anatomy_build.out, "Output folder")->required();
   build_cmd->add_option("--resolution", anatomy_build.resolution_um,
@@ -120,11 +121,12 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
                         "Find a tool of this shaft diameter [mm]: only its shadow is unknown");
   build_cmd->add_flag("--json", anatomy_build.json, "Machine-readable output");
   AnatomyQueryCliOptions anatomy_query;
-  CLI::App* query_cmd = anatomy_cmd->add_subcommand(
-      "query", "Label at points and signed distance to every label");
+  CLI::App* query_cmd =
+      anatomy_cmd->add_subcommand("query", "Label at points and signed distance to every label");
   query_cmd->add_option("eye", anatomy_query.eye, "A volume file or a recorded-eye folder")
       ->required();
-  query_cmd->add_option("--kind", anatomy_query.kind, "anterior or posterior (for a single volume)");
+  query_cmd->add_option("--kind", anatomy_query.kind,
+                        "anterior or posterior (for a single volume)");
   query_cmd->add_option("--volume", anatomy_query.volume_index, "Which volume of a recorded eye");
   query_cmd->add_option("--point", anatomy_query.points, "x,y,z in mm, in M (repeatable)")
       ->required();

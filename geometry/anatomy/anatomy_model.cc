@@ -37,7 +37,7 @@ class LabelTree : public octomap::OcTree {
 struct AnatomyModel::Piece {
   Tissue label = Tissue::kUnknown;
   bool has_top = false, has_bottom = false;
-  bool outside = false;  // the region beyond what the scan observed laterally
+  bool outside = false;                    // the region beyond what the scan observed laterally
   std::vector<float> raw_top, raw_bottom;  // per node; NaN: piece absent there
   std::vector<bool> present;
   LateralField top, bottom;  // absent nodes filled from the nearest present ones
@@ -57,7 +57,8 @@ AnatomyModel::AnatomyModel(const GeometricScan& scan, EyeKind kind, const Anatom
       throw std::invalid_argument("anatomy model: margins must be finite and ≥ 0");
     }
   }
-  if (scan_.grid.size() == 0 || scan_.in_view.size() != static_cast<std::size_t>(scan_.grid.size()) ||
+  if (scan_.grid.size() == 0 ||
+      scan_.in_view.size() != static_cast<std::size_t>(scan_.grid.size()) ||
       scan_.bottom.size() != static_cast<std::size_t>(scan_.grid.size())) {
     throw std::invalid_argument("anatomy model: the scan's grid is empty or inconsistent");
   }
@@ -82,7 +83,8 @@ bool VerticalHit(const Occluder& o_A, double x, double y, double* z_out) {
   // Perpendicular part: w − (w·u)u, linear in z: a0 + z·a1.
   const Eigen::Vector3d a0 = w0 - w0.dot(u) * u;
   const Eigen::Vector3d a1 = ez - ez.dot(u) * u;
-  const double A = a1.squaredNorm(), B = 2.0 * a0.dot(a1), C = a0.squaredNorm() - o_A.radius * o_A.radius;
+  const double A = a1.squaredNorm(), B = 2.0 * a0.dot(a1),
+               C = a0.squaredNorm() - o_A.radius * o_A.radius;
   double lo = -kInf, hi = kInf;
   if (A < 1e-18) {
     if (C > 0.0) return false;
@@ -144,14 +146,16 @@ void AnatomyModel::BuildPieces() {
   };
   std::vector<Spec> specs;
   if (kind_ == EyeKind::kAnterior) {
-    specs = {{Tissue::kAir, false, true},     {Tissue::kCornea, true, true},
-             {Tissue::kAqueous, true, true},  {Tissue::kIris, true, true},
-             {Tissue::kCapsule, true, true},  {Tissue::kLens, true, true},
-             {Tissue::kCapsule, true, true},  {Tissue::kVitreous, true, true},
+    specs = {{Tissue::kAir, false, true},    {Tissue::kCornea, true, true},
+             {Tissue::kAqueous, true, true}, {Tissue::kIris, true, true},
+             {Tissue::kCapsule, true, true}, {Tissue::kLens, true, true},
+             {Tissue::kCapsule, true, true}, {Tissue::kVitreous, true, true},
              {Tissue::kUnknown, true, false}};
   } else {
-    specs = {{Tissue::kUnknown, false, true}, {Tissue::kVitreous, true, true},
-             {Tissue::kRetina, true, true},   {Tissue::kChoroid, true, true},
+    specs = {{Tissue::kUnknown, false, true},
+             {Tissue::kVitreous, true, true},
+             {Tissue::kRetina, true, true},
+             {Tissue::kChoroid, true, true},
              {Tissue::kUnknown, true, false}};
   }
   const std::size_t n_pieces = specs.size();
@@ -460,24 +464,32 @@ void AnatomyModel::BuildOctree() {
     const double x0 = c.x() - e.x(), x1 = c.x() + e.x(), y0 = c.y() - e.y(), y1 = c.y() + e.y();
     const double z0 = c.z() - e.z(), z1 = c.z() + e.z();
     // Beyond the grid (by more than half a node) counts as the unobserved outside.
-    const bool beyond = x0 < grid.x0 - hx || x1 > x_last + hx || y0 < grid.y0 - hy || y1 > y_last + hy;
-    const bool all_beyond = x1 < grid.x0 - hx || x0 > x_last + hx || y1 < grid.y0 - hy || y0 > y_last + hy;
+    const bool beyond =
+        x0 < grid.x0 - hx || x1 > x_last + hx || y0 < grid.y0 - hy || y1 > y_last + hy;
+    const bool all_beyond =
+        x1 < grid.x0 - hx || x0 > x_last + hx || y1 < grid.y0 - hy || y0 > y_last + hy;
     if (all_beyond) {
       *label = Tissue::kUnknown;
       return true;
     }
-    const std::int64_t i0 = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::floor((x0 - grid.x0) / grid.dx)), 0, grid.nx - 1);
-    const std::int64_t i1 = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::ceil((x1 - grid.x0) / grid.dx)), 0, grid.nx - 1);
-    const std::int64_t j0 = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::floor((y0 - grid.y0) / grid.dy)), 0, grid.ny - 1);
-    const std::int64_t j1 = std::clamp<std::int64_t>(static_cast<std::int64_t>(std::ceil((y1 - grid.y0) / grid.dy)), 0, grid.ny - 1);
+    const std::int64_t i0 = std::clamp<std::int64_t>(
+        static_cast<std::int64_t>(std::floor((x0 - grid.x0) / grid.dx)), 0, grid.nx - 1);
+    const std::int64_t i1 = std::clamp<std::int64_t>(
+        static_cast<std::int64_t>(std::ceil((x1 - grid.x0) / grid.dx)), 0, grid.nx - 1);
+    const std::int64_t j0 = std::clamp<std::int64_t>(
+        static_cast<std::int64_t>(std::floor((y0 - grid.y0) / grid.dy)), 0, grid.ny - 1);
+    const std::int64_t j1 = std::clamp<std::int64_t>(
+        static_cast<std::int64_t>(std::ceil((y1 - grid.y0) / grid.dy)), 0, grid.ny - 1);
     int best_priority = -1;
     Tissue best = Tissue::kUnknown;
     int touching = 0;
     Tissue first_touch = Tissue::kUnknown;
     bool all_same = true;
     const auto touch = [&](Tissue t) {
-      if (touching == 0) first_touch = t;
-      else if (t != first_touch) all_same = false;
+      if (touching == 0)
+        first_touch = t;
+      else if (t != first_touch)
+        all_same = false;
       ++touching;
       if (VoxelPriority(t) > best_priority) {
         best_priority = VoxelPriority(t);
@@ -571,7 +583,8 @@ void AnatomyModel::BuildOctree() {
     bool same = true;
     for (unsigned i = 0; i < 8; ++i) {
       octomap::OcTreeNode* child = tree->createNodeChild(node, i);
-      const Eigen::Vector3d cc(c.x() + ((i & 1) ? 0.5 : -0.5) * h, c.y() + ((i & 2) ? 0.5 : -0.5) * h,
+      const Eigen::Vector3d cc(c.x() + ((i & 1) ? 0.5 : -0.5) * h,
+                               c.y() + ((i & 2) ? 0.5 : -0.5) * h,
                                c.z() + ((i & 4) ? 0.5 : -0.5) * h);
       self(self, child, cc, 0.5 * h, depth + 1);
       const bool leaf = !tree->nodeHasChildren(child);

@@ -144,7 +144,7 @@ struct AnatomyInput {
   std::vector<LabelledSurface> surfaces;  ///< image depths (SegmentSurfaces)
   const Volume* volume = nullptr;         ///< the segmented volume (its grid and pose)
   EyeKind kind = EyeKind::kPosterior;
-  EyeMediaDescription media;              ///< a bare volume: geometric, indices 1
+  EyeMediaDescription media;  ///< a bare volume: geometric, indices 1
 };
 
 /// CorrectOptics, then the model.

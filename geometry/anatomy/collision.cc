@@ -40,7 +40,11 @@ struct ToolCollisionChecker::Fcl {
 
 ToolCollisionChecker::ToolCollisionChecker(const AnatomyModel& model, const ToolDescription& tool,
                                            std::optional<IncisionPort> port, TissueSet obstacles)
-    : model_(model), tool_(tool), port_(port), obstacles_(obstacles), fcl_(std::make_unique<Fcl>()) {
+    : model_(model),
+      tool_(tool),
+      port_(port),
+      obstacles_(obstacles),
+      fcl_(std::make_unique<Fcl>()) {
   if (port_ && !(port_->radius >= 0.0 && std::isfinite(port_->radius))) {
     throw std::invalid_argument("incision port: the radius must be finite and ≥ 0");
   }
@@ -71,7 +75,8 @@ int ToolCollisionChecker::Pieces(const Capsule& c, const RigidTransform& X_MT,
   }
   // The part of the segment inside the port's ball: |a + t(b − a) − c|² ≤ r².
   const Eigen::Vector3d d = b - a, w = a - port_->p_M;
-  const double A = d.squaredNorm(), B = 2.0 * d.dot(w), C = w.squaredNorm() - port_->radius * port_->radius;
+  const double A = d.squaredNorm(), B = 2.0 * d.dot(w),
+               C = w.squaredNorm() - port_->radius * port_->radius;
   const double disc = B * B - 4.0 * A * C;
   if (A <= 0.0 || disc <= 0.0) {
     ends[0][0] = a;
@@ -104,7 +109,8 @@ double ToolCollisionChecker::SegmentMinimum(const Eigen::Vector3d& a, const Eige
                                             double stop, Tissue* label, Eigen::Vector3d* point,
                                             Eigen::Vector3d* gradient) const {
   const double length = (b - a).norm();
-  const Eigen::Vector3d dir = length > 0.0 ? Eigen::Vector3d((b - a) / length) : Eigen::Vector3d::Zero();
+  const Eigen::Vector3d dir =
+      length > 0.0 ? Eigen::Vector3d((b - a) / length) : Eigen::Vector3d::Zero();
   Tissue only = Tissue::kUnknown;
   if (!with_margin) {
     for (Tissue x : kAllTissues) {
@@ -239,7 +245,8 @@ void ToolCollisionChecker::Clearance(const RigidTransform& X_MT,
 }
 
 bool ToolCollisionChecker::InCollision(const RigidTransform& X_MT, Tissue* label) const {
-  if (!fcl_->tree) throw std::logic_error("InCollision: the model was built without its occupancy tree");
+  if (!fcl_->tree)
+    throw std::logic_error("InCollision: the model was built without its occupancy tree");
   const fcl::Transform3d X_M_tree = ToFcl(model_.X_MScan());
   Eigen::Vector3d ends[2][2];
   for (const Capsule& c : capsules_) {
@@ -257,7 +264,8 @@ bool ToolCollisionChecker::InCollision(const RigidTransform& X_MT, Tissue* label
         if (result.numContacts() > 0) {
           // The contact lies on the tool's surface; the voxel it touches holds the label.
           const Eigen::Vector3d p_scan = model_.X_MScan().inverse() * result.getContact(0).pos;
-          const octomap::OcTreeNode* node = model_.octree()->search(p_scan.x(), p_scan.y(), p_scan.z());
+          const octomap::OcTreeNode* node =
+              model_.octree()->search(p_scan.x(), p_scan.y(), p_scan.z());
           if (node != nullptr) *label = AnatomyModel::DecodeLabel(node->getLogOdds());
         }
       }

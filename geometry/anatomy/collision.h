@@ -27,7 +27,8 @@ struct IncisionPort {
 /// bounding radius), the margin not subtracted. +∞ when the label is absent.
 struct LabelClearance {
   double clearance = std::numeric_limits<double>::infinity();  ///< [m]
-  Eigen::Vector3d tool_point_M = Eigen::Vector3d::Zero();  ///< on the part's axis, where it is least
+  Eigen::Vector3d tool_point_M =
+      Eigen::Vector3d::Zero();  ///< on the part's axis, where it is least
   /// Unit direction in M in which moving that tool point increases the clearance fastest.
   Eigen::Vector3d gradient_M = Eigen::Vector3d::Zero();
   /// The nearest point of the label (tool point − (clearance + radius) · gradient).
@@ -38,10 +39,10 @@ struct LabelClearance {
 /// What a motion check found.
 struct MotionCheck {
   bool valid = true;
-  double s = 1.0;                  ///< where along the motion (0…1) it first failed
+  double s = 1.0;                   ///< where along the motion (0…1) it first failed
   Tissue label = Tissue::kUnknown;  ///< the label whose margin it broke
-  double margin_distance = 0.0;    ///< clearance − margin there [m] (< 0)
-  int evaluations = 0;             ///< poses evaluated
+  double margin_distance = 0.0;     ///< clearance − margin there [m] (< 0)
+  int evaluations = 0;              ///< poses evaluated
 };
 
 /// Collision and clearance of one tool against an anatomy model. Each tool part is bounded by

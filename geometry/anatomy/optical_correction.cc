@@ -32,14 +32,12 @@ double GroupIndexBelow(EyeKind kind, const std::string& label, const OcularMedia
     if (label == "ilm") return m.retina;
     if (label == "rpe") return m.choroid;
   }
-  throw std::invalid_argument(
-      fmt::format("a {} eye has no surface '{}'", ToString(kind), label));
+  throw std::invalid_argument(fmt::format("a {} eye has no surface '{}'", ToString(kind), label));
 }
 
 namespace {
 
 constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
-
 
 // Points per column (axis-0 fastest over the volume's two lateral axes), NaN where absent.
 using ColumnPoints = std::vector<Eigen::Vector3d>;
@@ -62,7 +60,8 @@ Eigen::Vector3d NormalAt(const ColumnPoints& pts, std::int64_t na, std::int64_t 
     const Eigen::Vector3d* plus = point(a + di, b + dj);
     const Eigen::Vector3d* minus = point(a - di, b - dj);
     const Eigen::Vector3d* centre = point(a, b);
-    if (plus2 && plus && minus && minus2) return (8.0 * (*plus - *minus) - (*plus2 - *minus2)) / 6.0;
+    if (plus2 && plus && minus && minus2)
+      return (8.0 * (*plus - *minus) - (*plus2 - *minus2)) / 6.0;
     if (plus && minus) return *plus - *minus;
     if (plus) return *plus - *centre;
     if (minus) return *centre - *minus;
@@ -89,23 +88,32 @@ std::vector<float> Rasterize(const ColumnPoints& pts, std::int64_t na, std::int6
   const double orientation = step_a.x() * step_b.y() - step_a.y() * step_b.x() >= 0.0 ? 1.0 : -1.0;
   const auto raster_triangle = [&](const Eigen::Vector3d& p0, const Eigen::Vector3d& p1,
                                    const Eigen::Vector3d& p2) {
-    const double xmin = std::min({p0.x(), p1.x(), p2.x()}), xmax = std::max({p0.x(), p1.x(), p2.x()});
-    const double ymin = std::min({p0.y(), p1.y(), p2.y()}), ymax = std::max({p0.y(), p1.y(), p2.y()});
-    const double det = (p1.x() - p0.x()) * (p2.y() - p0.y()) - (p2.x() - p0.x()) * (p1.y() - p0.y());
+    const double xmin = std::min({p0.x(), p1.x(), p2.x()}),
+                 xmax = std::max({p0.x(), p1.x(), p2.x()});
+    const double ymin = std::min({p0.y(), p1.y(), p2.y()}),
+                 ymax = std::max({p0.y(), p1.y(), p2.y()});
+    const double det =
+        (p1.x() - p0.x()) * (p2.y() - p0.y()) - (p2.x() - p0.x()) * (p1.y() - p0.y());
     if (std::abs(det) < 1e-30 || std::abs(det) < 0.25 * straight_det ||
         std::abs(det) > 4.0 * straight_det || det * orientation < 0.0) {
       return;
     }
     const double tol = 1e-9;
-    const std::int64_t i0 = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::ceil((xmin - grid.x0) / grid.dx - tol)));
-    const std::int64_t i1 = std::min<std::int64_t>(grid.nx - 1, static_cast<std::int64_t>(std::floor((xmax - grid.x0) / grid.dx + tol)));
-    const std::int64_t j0 = std::max<std::int64_t>(0, static_cast<std::int64_t>(std::ceil((ymin - grid.y0) / grid.dy - tol)));
-    const std::int64_t j1 = std::min<std::int64_t>(grid.ny - 1, static_cast<std::int64_t>(std::floor((ymax - grid.y0) / grid.dy + tol)));
+    const std::int64_t i0 = std::max<std::int64_t>(
+        0, static_cast<std::int64_t>(std::ceil((xmin - grid.x0) / grid.dx - tol)));
+    const std::int64_t i1 = std::min<std::int64_t>(
+        grid.nx - 1, static_cast<std::int64_t>(std::floor((xmax - grid.x0) / grid.dx + tol)));
+    const std::int64_t j0 = std::max<std::int64_t>(
+        0, static_cast<std::int64_t>(std::ceil((ymin - grid.y0) / grid.dy - tol)));
+    const std::int64_t j1 = std::min<std::int64_t>(
+        grid.ny - 1, static_cast<std::int64_t>(std::floor((ymax - grid.y0) / grid.dy + tol)));
     for (std::int64_t j = j0; j <= j1; ++j) {
       for (std::int64_t i = i0; i <= i1; ++i) {
         const double x = grid.X(i), y = grid.Y(j);
-        const double l1 = ((x - p0.x()) * (p2.y() - p0.y()) - (p2.x() - p0.x()) * (y - p0.y())) / det;
-        const double l2 = ((p1.x() - p0.x()) * (y - p0.y()) - (x - p0.x()) * (p1.y() - p0.y())) / det;
+        const double l1 =
+            ((x - p0.x()) * (p2.y() - p0.y()) - (p2.x() - p0.x()) * (y - p0.y())) / det;
+        const double l2 =
+            ((p1.x() - p0.x()) * (y - p0.y()) - (x - p0.x()) * (p1.y() - p0.y())) / det;
         const double l0 = 1.0 - l1 - l2;
         if (l0 < -tol || l1 < -tol || l2 < -tol) continue;
         float& cell = z[grid.Index(i, j)];
@@ -121,7 +129,8 @@ std::vector<float> Rasterize(const ColumnPoints& pts, std::int64_t na, std::int6
       if (!Finite(p)) continue;
       const std::int64_t i = std::llround((p.x() - grid.x0) / grid.dx);
       const std::int64_t j = std::llround((p.y() - grid.y0) / grid.dy);
-      if (i >= 0 && j >= 0 && i < grid.nx && j < grid.ny) z[grid.Index(i, j)] = static_cast<float>(p.z());
+      if (i >= 0 && j >= 0 && i < grid.nx && j < grid.ny)
+        z[grid.Index(i, j)] = static_cast<float>(p.z());
     }
     return z;
   }
@@ -189,15 +198,16 @@ GeometricScan CorrectOptics(const std::vector<LabelledSurface>& surfaces, const 
   for (const LabelledSurface& s : surfaces) {
     if (s.depth.sizes[0] != na || s.depth.sizes[1] != nb ||
         static_cast<std::int64_t>(s.depth.values.size()) != na * nb) {
-      throw std::invalid_argument(fmt::format(
-          "surface '{}' is {}×{}, not on the volume's lateral grid ({}×{})", s.label,
-          s.depth.sizes[0], s.depth.sizes[1], na, nb));
+      throw std::invalid_argument(
+          fmt::format("surface '{}' is {}×{}, not on the volume's lateral grid ({}×{})", s.label,
+                      s.depth.sizes[0], s.depth.sizes[1], na, nb));
     }
-    const auto it = std::find(order.begin() + static_cast<std::ptrdiff_t>(next_rank), order.end(), s.label);
+    const auto it =
+        std::find(order.begin() + static_cast<std::ptrdiff_t>(next_rank), order.end(), s.label);
     if (it == order.end()) {
-      throw std::invalid_argument(fmt::format(
-          "surface '{}' is not a surface of a {} eye, or comes out of depth order", s.label,
-          ToString(kind)));
+      throw std::invalid_argument(
+          fmt::format("surface '{}' is not a surface of a {} eye, or comes out of depth order",
+                      s.label, ToString(kind)));
     }
     next_rank = static_cast<std::size_t>(it - order.begin()) + 1;
   }
@@ -239,7 +249,8 @@ GeometricScan CorrectOptics(const std::vector<LabelledSurface>& surfaces, const 
   const bool traced = media.depth_is_optical_path || media.corneal_refraction;
   std::vector<std::pair<std::string, std::vector<bool>>> seen;  // per label, per column
   ColumnPoints points(columns);
-  const Eigen::Vector3d fallback_b = step_b.norm() > 0.0 ? Eigen::Vector3d(step_b.normalized()) : Eigen::Vector3d::UnitY();
+  const Eigen::Vector3d fallback_b =
+      step_b.norm() > 0.0 ? Eigen::Vector3d(step_b.normalized()) : Eigen::Vector3d::UnitY();
   for (const LabelledSurface& s : surfaces) {
     const double below = GroupIndexBelow(kind, s.label, g);
     const bool refracting = media.corneal_refraction && kind == EyeKind::kAnterior &&
@@ -251,9 +262,9 @@ GeometricScan CorrectOptics(const std::vector<LabelledSurface>& surfaces, const 
         if (label == before) needed = &mask;
       }
       if (!before.empty() && needed == nullptr) {
-        throw std::invalid_argument(fmt::format(
-            "surface '{}' cannot be corrected for the media without '{}' above it", s.label,
-            before));
+        throw std::invalid_argument(
+            fmt::format("surface '{}' cannot be corrected for the media without '{}' above it",
+                        s.label, before));
       }
     }
     std::vector<bool> seen_here(columns, false);
@@ -283,7 +294,8 @@ GeometricScan CorrectOptics(const std::vector<LabelledSurface>& surfaces, const 
   // The deepest sample along each ray.
   const double last_depth = static_cast<double>(nd - 1) * depth_step;
   for (std::int64_t c = 0; c < columns; ++c) {
-    points[c] = position[c] + std::max(0.0, (last_depth - image_depth[c]) / path_index(index[c])) * direction[c];
+    points[c] = position[c] +
+                std::max(0.0, (last_depth - image_depth[c]) / path_index(index[c])) * direction[c];
   }
   scan.bottom = Rasterize(points, na, nb, scan.grid, step_a, step_b);
   return scan;

@@ -27,8 +27,8 @@ struct GeometricScan {
   RigidTransform X_MA;  ///< the grid frame in M
   LateralGrid grid;
   std::vector<GeometricSurface> surfaces;  ///< in the order given
-  std::vector<float> bottom;    ///< z_A of the deepest sample along each column's ray [m]
-  std::vector<bool> in_view;    ///< grid nodes inside the scan's lateral footprint
+  std::vector<float> bottom;  ///< z_A of the deepest sample along each column's ray [m]
+  std::vector<bool> in_view;  ///< grid nodes inside the scan's lateral footprint
 
   /// The surface with this label, or nullptr.
   [[nodiscard]] const GeometricSurface* Find(const std::string& label) const;

@@ -27,8 +27,10 @@ double LateralField::Sample(double x, double y, Eigen::Vector2d* gradient) const
   const bool v_in = v > 0.0 && v < vmax;
   const double uc = std::clamp(u, 0.0, umax);
   const double vc = std::clamp(v, 0.0, vmax);
-  const std::int64_t i = std::min<std::int64_t>(static_cast<std::int64_t>(uc), std::max<std::int64_t>(grid_.nx - 2, 0));
-  const std::int64_t j = std::min<std::int64_t>(static_cast<std::int64_t>(vc), std::max<std::int64_t>(grid_.ny - 2, 0));
+  const std::int64_t i = std::min<std::int64_t>(static_cast<std::int64_t>(uc),
+                                                std::max<std::int64_t>(grid_.nx - 2, 0));
+  const std::int64_t j = std::min<std::int64_t>(static_cast<std::int64_t>(vc),
+                                                std::max<std::int64_t>(grid_.ny - 2, 0));
   const std::int64_t i1 = std::min(i + 1, grid_.nx - 1);
   const std::int64_t j1 = std::min(j + 1, grid_.ny - 1);
   const double fu = uc - static_cast<double>(i);
@@ -149,8 +151,8 @@ std::vector<float> FillAbsent(const LateralGrid& grid, std::vector<float> values
 
 std::vector<float> SignedRegionDistance(const LateralGrid& grid, const std::vector<bool>& inside) {
   // Pad by one node of "outside" so that the grid's edge bounds every region.
-  LateralGrid padded{grid.nx + 2, grid.ny + 2, grid.x0 - grid.dx, grid.y0 - grid.dy, grid.dx,
-                     grid.dy};
+  LateralGrid padded{grid.nx + 2,       grid.ny + 2, grid.x0 - grid.dx,
+                     grid.y0 - grid.dy, grid.dx,     grid.dy};
   std::vector<bool> in_p(padded.size(), false), out_p(padded.size(), true);
   bool any_in = false, any_out = false;
   for (std::int64_t j = 0; j < grid.ny; ++j) {

@@ -30,7 +30,9 @@ class LateralField {
 
   [[nodiscard]] const LateralGrid& grid() const { return grid_; }
   [[nodiscard]] const std::vector<float>& values() const { return values_; }
-  [[nodiscard]] float at(std::int64_t i, std::int64_t j) const { return values_[grid_.Index(i, j)]; }
+  [[nodiscard]] float at(std::int64_t i, std::int64_t j) const {
+    return values_[grid_.Index(i, j)];
+  }
 
   /// Bilinear value at (x, y); `gradient` (∂/∂x, ∂/∂y) when non-null.
   [[nodiscard]] double Sample(double x, double y, Eigen::Vector2d* gradient = nullptr) const;

@@ -18,17 +18,17 @@ enum class Tissue : std::uint8_t {
   kVitreous,  ///< vitreous cavity (free)
   kCornea,    ///< epithelium to endothelium
   kIris,
-  kCapsule,   ///< the lens capsule: anterior and posterior, with their thickness
-  kLens,      ///< cortex and nucleus, inside the capsule
-  kRetina,    ///< ILM to the RPE's inner boundary
-  kChoroid,   ///< below the RPE's inner boundary
+  kCapsule,  ///< the lens capsule: anterior and posterior, with their thickness
+  kLens,     ///< cortex and nucleus, inside the capsule
+  kRetina,   ///< ILM to the RPE's inner boundary
+  kChoroid,  ///< below the RPE's inner boundary
 };
 inline constexpr int kNumTissues = 10;
 
 /// All labels, in enum order.
 inline constexpr std::array<Tissue, kNumTissues> kAllTissues = {
-    Tissue::kUnknown, Tissue::kAir,  Tissue::kAqueous, Tissue::kVitreous, Tissue::kCornea,
-    Tissue::kIris,    Tissue::kCapsule, Tissue::kLens,  Tissue::kRetina,   Tissue::kChoroid};
+    Tissue::kUnknown, Tissue::kAir,     Tissue::kAqueous, Tissue::kVitreous, Tissue::kCornea,
+    Tissue::kIris,    Tissue::kCapsule, Tissue::kLens,    Tissue::kRetina,   Tissue::kChoroid};
 
 /// "unknown", "air", "aqueous", "vitreous", "cornea", "iris", "capsule", "lens", "retina",
 /// "choroid".

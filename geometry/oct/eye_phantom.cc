@@ -413,7 +413,6 @@ double GroupIndex(Tissue t, const OcularMedia& m) {
   }
 }
 
-
 // First intersection t > 0 of the ray o + t·d with the tool (a cylinder of radius r around the
 // axis line, from the tip back beyond the volume, closed by a flat disk at the tip).
 struct ToolHit {
@@ -845,9 +844,9 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
   // vitreous above a retina): that is where the header puts it, and depth below it is image
   // depth (optical path when optics are on).
   const double top_index =
-      options.optics ? GroupIndex(options.kind == EyeKind::kAnterior ? kAir : kVitreous,
-                                  options.media)
-                     : 1.0;
+      options.optics
+          ? GroupIndex(options.kind == EyeKind::kAnterior ? kAir : kVitreous, options.media)
+          : 1.0;
   const Eigen::Vector3d volume_origin = origin + Eigen::Vector3d(0, 0, 0.5 * dd / top_index);
   Volume volume(options.voxel_type, sizes, volume_origin, directions);
   const ScannerModel& sc = options.scanner;

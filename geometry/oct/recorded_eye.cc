@@ -59,7 +59,8 @@ RecordedEye LoadRecordedEye(const std::filesystem::path& folder_or_manifest) {
           media.String("depth", {"optical_path", "geometric"}) == "optical_path";
       eye.media.corneal_refraction = media.String("refraction", {"corneal", "none"}) == "corneal";
       const YamlField n = media.Child("group_index");
-      if (n.ExpectMap({"air", "cornea", "aqueous", "lens", "vitreous", "retina", "iris", "choroid"})) {
+      if (n.ExpectMap(
+              {"air", "cornea", "aqueous", "lens", "vitreous", "retina", "iris", "choroid"})) {
         OcularMedia& g = eye.media.group_index;
         for (auto [key, value] : {std::pair{"air", &g.air},
                                   {"cornea", &g.cornea},
@@ -70,7 +71,8 @@ RecordedEye LoadRecordedEye(const std::filesystem::path& folder_or_manifest) {
                                   {"iris", &g.iris},
                                   {"choroid", &g.choroid}}) {
           // iris and choroid are optional (older manifests): the defaults stand.
-          const bool optional = std::string_view(key) == "iris" || std::string_view(key) == "choroid";
+          const bool optional =
+              std::string_view(key) == "iris" || std::string_view(key) == "choroid";
           if (optional && !n.Has(key)) continue;
           *value = n.Quantity(key, dim::kDimensionless);
           if (std::isfinite(*value) && !(*value >= 1.0 && *value <= 2.0)) {

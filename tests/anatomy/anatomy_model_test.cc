@@ -47,27 +47,31 @@ AnatomyOptions Fast() {
 }
 
 TEST(AnatomyModel, FlatRetinaLabelsAndDistancesAreExact) {
-  const GeometricScan scan = MakeScan(
-      {{"ilm", [](double, double) { return 1.0 * kMm; }}, {"rpe", [](double, double) { return 1.25 * kMm; }}},
-      kGrid, 2.4 * kMm);
+  const GeometricScan scan = MakeScan({{"ilm", [](double, double) { return 1.0 * kMm; }},
+                                       {"rpe", [](double, double) { return 1.25 * kMm; }}},
+                                      kGrid, 2.4 * kMm);
   const AnatomyModel model(scan, EyeKind::kPosterior, Fast());
   EXPECT_EQ(model.LabelAt({0, 0, 0.5 * kMm}), Tissue::kVitreous);
   EXPECT_EQ(model.LabelAt({0, 0, 1.1 * kMm}), Tissue::kRetina);
   EXPECT_EQ(model.LabelAt({0, 0, 1.5 * kMm}), Tissue::kChoroid);
-  EXPECT_EQ(model.LabelAt({0, 0, 3.0 * kMm}), Tissue::kUnknown);   // below the depth range
-  EXPECT_EQ(model.LabelAt({0, 0, -0.2 * kMm}), Tissue::kUnknown);  // above the window
+  EXPECT_EQ(model.LabelAt({0, 0, 3.0 * kMm}), Tissue::kUnknown);          // below the depth range
+  EXPECT_EQ(model.LabelAt({0, 0, -0.2 * kMm}), Tissue::kUnknown);         // above the window
   EXPECT_EQ(model.LabelAt({2.0 * kMm, 0, 1.1 * kMm}), Tissue::kUnknown);  // outside the view
 
-  const LabelDistance above = model.SignedDistance(Tissue::kRetina, {0.1 * kMm, 0.2 * kMm, 0.6 * kMm});
+  const LabelDistance above =
+      model.SignedDistance(Tissue::kRetina, {0.1 * kMm, 0.2 * kMm, 0.6 * kMm});
   EXPECT_NEAR(above.distance, 0.4 * kMm, 0.1 * kUm);
   EXPECT_NEAR(above.gradient_M.z(), -1.0, 1e-9);  // away from the retina: up
   const LabelDistance inside = model.SignedDistance(Tissue::kRetina, {0, 0, 1.2 * kMm});
   EXPECT_NEAR(inside.distance, -0.05 * kMm, 0.1 * kUm);
   EXPECT_NEAR(inside.gradient_M.z(), 1.0, 1e-9);  // toward the nearer boundary, the RPE
-  EXPECT_NEAR(model.SignedDistance(Tissue::kChoroid, {0, 0, 1.2 * kMm}).distance, 0.05 * kMm, 0.1 * kUm);
-  EXPECT_NEAR(model.SignedDistance(Tissue::kVitreous, {0, 0, 1.2 * kMm}).distance, 0.2 * kMm, 0.1 * kUm);
+  EXPECT_NEAR(model.SignedDistance(Tissue::kChoroid, {0, 0, 1.2 * kMm}).distance, 0.05 * kMm,
+              0.1 * kUm);
+  EXPECT_NEAR(model.SignedDistance(Tissue::kVitreous, {0, 0, 1.2 * kMm}).distance, 0.2 * kMm,
+              0.1 * kUm);
   // The unknown above the window and beyond the field of view.
-  EXPECT_NEAR(model.SignedDistance(Tissue::kUnknown, {0, 0, 0.3 * kMm}).distance, 0.3 * kMm, 0.1 * kUm);
+  EXPECT_NEAR(model.SignedDistance(Tissue::kUnknown, {0, 0, 0.3 * kMm}).distance, 0.3 * kMm,
+              0.1 * kUm);
   EXPECT_NEAR(model.SignedDistance(Tissue::kUnknown, {1.3 * kMm, 0, 0.8 * kMm}).distance,
               1.5 * kMm + 12.5 * kUm - 1.3 * kMm, 0.1 * kUm);
   // Labels absent from the model are infinitely far.
@@ -77,8 +81,9 @@ TEST(AnatomyModel, FlatRetinaLabelsAndDistancesAreExact) {
   with_margin.margins[static_cast<int>(Tissue::kRetina)] = 0.1 * kMm;
   const AnatomyModel margined(scan, EyeKind::kPosterior, with_margin);
   Tissue nearest = Tissue::kAir;
-  EXPECT_NEAR(margined.MarginDistance({0, 0, 0.6 * kMm}, {Tissue::kRetina, Tissue::kChoroid}, &nearest),
-              0.3 * kMm, 0.1 * kUm);
+  EXPECT_NEAR(
+      margined.MarginDistance({0, 0, 0.6 * kMm}, {Tissue::kRetina, Tissue::kChoroid}, &nearest),
+      0.3 * kMm, 0.1 * kUm);
   EXPECT_EQ(nearest, Tissue::kRetina);
 }
 
@@ -87,9 +92,12 @@ TEST(AnatomyModel, SphereShellDistancesToWithinAMicrometre) {
   const double R = 12 * kMm;
   const Eigen::Vector3d c(0.2 * kMm, -0.1 * kMm, 1.0 * kMm - R);
   const auto bowl = [c](double r) {
-    return [c, r](double x, double y) { return c.z() + std::sqrt(r * r - std::pow(x - c.x(), 2) - std::pow(y - c.y(), 2)); };
+    return [c, r](double x, double y) {
+      return c.z() + std::sqrt(r * r - std::pow(x - c.x(), 2) - std::pow(y - c.y(), 2));
+    };
   };
-  const GeometricScan scan = MakeScan({{"ilm", bowl(R)}, {"rpe", bowl(R + 0.25 * kMm)}}, kGrid, 2.4 * kMm);
+  const GeometricScan scan =
+      MakeScan({{"ilm", bowl(R)}, {"rpe", bowl(R + 0.25 * kMm)}}, kGrid, 2.4 * kMm);
   const AnatomyModel model(scan, EyeKind::kPosterior, Fast());
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> u(-0.8 * kMm, 0.8 * kMm), r(R - 0.9 * kMm, R + 0.4 * kMm);
@@ -97,9 +105,14 @@ TEST(AnatomyModel, SphereShellDistancesToWithinAMicrometre) {
     const Eigen::Vector3d dir = Eigen::Vector3d(u(rng), u(rng), R).normalized();
     const Eigen::Vector3d p = c + r(rng) * dir;
     const double rho = (p - c).norm();
-    const double to_retina = rho < R ? R - rho : (rho > R + 0.25 * kMm ? rho - R - 0.25 * kMm : -std::min(rho - R, R + 0.25 * kMm - rho));
+    const double to_retina =
+        rho < R ? R - rho
+                : (rho > R + 0.25 * kMm ? rho - R - 0.25 * kMm
+                                        : -std::min(rho - R, R + 0.25 * kMm - rho));
     EXPECT_NEAR(model.SignedDistance(Tissue::kRetina, p).distance, to_retina, 1 * kUm) << k;
-    const Tissue want = rho < R ? Tissue::kVitreous : rho < R + 0.25 * kMm ? Tissue::kRetina : Tissue::kChoroid;
+    const Tissue want = rho < R                ? Tissue::kVitreous
+                        : rho < R + 0.25 * kMm ? Tissue::kRetina
+                                               : Tissue::kChoroid;
     if (std::abs(rho - R) > 1 * kUm && std::abs(rho - R - 0.25 * kMm) > 1 * kUm) {
       EXPECT_EQ(model.LabelAt(p), want) << k;
     }
@@ -110,10 +123,16 @@ TEST(AnatomyModel, CylinderAndPlaneCornerIsNeverOptimistic) {
   // A retina whose ILM is a cylinder (axis along y, radius 3 mm) over part of the field only
   // (x < 0.5 mm): the lateral edge makes a corner, where the distance is a lower bound.
   const double Rc = 3 * kMm;
-  const GeometricScan scan = MakeScan(
-      {{"ilm", [Rc](double x, double) { return x < 0.5 * kMm ? 1.0 * kMm + Rc - std::sqrt(Rc * Rc - x * x) : NAN; }},
-       {"rpe", [Rc](double x, double) { return x < 0.5 * kMm ? 1.2 * kMm + Rc - std::sqrt(Rc * Rc - x * x) : NAN; }}},
-      kGrid, 2.4 * kMm);
+  const GeometricScan scan =
+      MakeScan({{"ilm",
+                 [Rc](double x, double) {
+                   return x < 0.5 * kMm ? 1.0 * kMm + Rc - std::sqrt(Rc * Rc - x * x) : NAN;
+                 }},
+                {"rpe",
+                 [Rc](double x, double) {
+                   return x < 0.5 * kMm ? 1.2 * kMm + Rc - std::sqrt(Rc * Rc - x * x) : NAN;
+                 }}},
+               kGrid, 2.4 * kMm);
   const AnatomyModel model(scan, EyeKind::kPosterior, Fast());
   const Eigen::Vector3d axis_point(0, 0, 1.0 * kMm + Rc);  // the cylinder's axis (y) passes here
   for (double x = -1.0 * kMm; x <= 0.3 * kMm; x += 0.1 * kMm) {
@@ -133,10 +152,13 @@ TEST(AnatomyModel, CylinderAndPlaneCornerIsNeverOptimistic) {
 }
 
 TEST(AnatomyModel, ReposingEqualsRebuildingFromMovedSurfaces) {
-  const auto ilm = [](double x, double y) { return 1.0 * kMm + 0.05 * x + 0.1 * std::sin(y / kMm) * kMm; };
+  const auto ilm = [](double x, double y) {
+    return 1.0 * kMm + 0.05 * x + 0.1 * std::sin(y / kMm) * kMm;
+  };
   const auto rpe = [ilm](double x, double y) { return ilm(x, y) + 0.22 * kMm; };
   const GeometricScan scan = MakeScan({{"ilm", ilm}, {"rpe", rpe}}, kGrid, 2.4 * kMm);
-  const RigidTransform X_MnewM(RotZ(0.3) * RotX(0.05), Eigen::Vector3d(0.4 * kMm, -0.2 * kMm, 0.1 * kMm));
+  const RigidTransform X_MnewM(RotZ(0.3) * RotX(0.05),
+                               Eigen::Vector3d(0.4 * kMm, -0.2 * kMm, 0.1 * kMm));
   AnatomyModel moved(scan, EyeKind::kPosterior, Fast());
   moved.Repose(X_MnewM);
   GeometricScan moved_scan = scan;
@@ -161,17 +183,19 @@ TEST(AnatomyModel, ShadowIsUnknownBelowTheToolOnly) {
   tool.tip = {0.5 * kMm, 0.0, 0.5 * kMm};
   tool.axis = Eigen::Vector3d(1, 0, 0);
   tool.radius = 0.15 * kMm;
-  const auto shadowed = [&](double x, double y) { return std::abs(y) < 0.2 * kMm && x < 0.5 * kMm + 50 * kUm; };
-  const GeometricScan scan = MakeScan(
-      {{"ilm", [&](double x, double y) { return shadowed(x, y) ? NAN : 0.9 * kMm; }},
-       {"rpe", [&](double x, double y) { return shadowed(x, y) ? NAN : 1.15 * kMm; }}},
-      kGrid, 2.4 * kMm);
+  const auto shadowed = [&](double x, double y) {
+    return std::abs(y) < 0.2 * kMm && x < 0.5 * kMm + 50 * kUm;
+  };
+  const GeometricScan scan =
+      MakeScan({{"ilm", [&](double x, double y) { return shadowed(x, y) ? NAN : 0.9 * kMm; }},
+                {"rpe", [&](double x, double y) { return shadowed(x, y) ? NAN : 1.15 * kMm; }}},
+               kGrid, 2.4 * kMm);
   AnatomyOptions with_tool = Fast();
   with_tool.occluders = {tool};
   const AnatomyModel model(scan, EyeKind::kPosterior, with_tool);
-  EXPECT_EQ(model.LabelAt({0, 0, 0.2 * kMm}), Tissue::kVitreous);   // above the tool
-  EXPECT_EQ(model.LabelAt({0, 0, 0.6 * kMm}), Tissue::kVitreous);   // in the tool's own place
-  EXPECT_EQ(model.LabelAt({0, 0, 0.7 * kMm}), Tissue::kUnknown);    // under it
+  EXPECT_EQ(model.LabelAt({0, 0, 0.2 * kMm}), Tissue::kVitreous);  // above the tool
+  EXPECT_EQ(model.LabelAt({0, 0, 0.6 * kMm}), Tissue::kVitreous);  // in the tool's own place
+  EXPECT_EQ(model.LabelAt({0, 0, 0.7 * kMm}), Tissue::kUnknown);   // under it
   EXPECT_EQ(model.LabelAt({0, 0.5 * kMm, 0.7 * kMm}), Tissue::kVitreous);  // beside the shadow
   const AnatomyModel blind(scan, EyeKind::kPosterior, Fast());
   EXPECT_EQ(blind.LabelAt({0, 0, 0.2 * kMm}), Tissue::kUnknown);  // no tool known: all unknown
@@ -200,7 +224,8 @@ TEST(AnatomyModel, OctreeLabelsMatchTheRegionsAndKeepAThinCapsule) {
     // Away from every boundary by more than a voxel's diagonal (and the capsule's thickness).
     bool near = false;
     for (const GeometricSurface& s : scan.surfaces) {
-      const double h = s.label == "lens_posterior" || s.label == "lens_anterior" ? 80 * kUm : 40 * kUm;
+      const double h =
+          s.label == "lens_posterior" || s.label == "lens_anterior" ? 80 * kUm : 40 * kUm;
       near = near || std::abs(p.z() - dome(0, 1)(0, 0) - 0) < 0 ||
              std::abs(model.SignedDistance(Tissue::kCornea, p).distance) < h ||
              std::abs(model.SignedDistance(Tissue::kCapsule, p).distance) < h;
@@ -231,7 +256,8 @@ TEST(AnatomyModel, OctreeLabelsMatchTheRegionsAndKeepAThinCapsule) {
 }
 
 TEST(AnatomyModel, RejectsBadOptions) {
-  const GeometricScan scan = MakeScan({{"ilm", [](double, double) { return 1.0 * kMm; }}}, kGrid, 2 * kMm);
+  const GeometricScan scan =
+      MakeScan({{"ilm", [](double, double) { return 1.0 * kMm; }}}, kGrid, 2 * kMm);
   AnatomyOptions bad = Fast();
   bad.resolution = 0.0;
   EXPECT_THROW(AnatomyModel(scan, EyeKind::kPosterior, bad), std::invalid_argument);

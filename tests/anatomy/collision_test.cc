@@ -45,7 +45,8 @@ ToolDescription Shaft(double radius, double length = 10 * kMm) {
 // The tool pose with its tip at p_M and its axis (shaft → tip) along z_M_tool.
 RigidTransform Pose(const Eigen::Vector3d& p_M, const Eigen::Vector3d& z_M_tool) {
   const Eigen::Matrix3d R =
-      Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), z_M_tool.normalized()).toRotationMatrix();
+      Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), z_M_tool.normalized())
+          .toRotationMatrix();
   return RigidTransform(R, p_M);
 }
 
@@ -63,7 +64,8 @@ TEST(ToolCollision, ClearanceToAFlatRetinaIsExact) {
   checker.Clearance(X, &c);
   const LabelClearance& retina = c[static_cast<int>(Tissue::kRetina)];
   EXPECT_NEAR(retina.clearance, 0.4 * kMm, 0.5 * kUm);
-  EXPECT_NEAR((retina.tool_point_M - Eigen::Vector3d(0.1 * kMm, 0, 0.5 * kMm)).norm(), 0.0, 1 * kUm);
+  EXPECT_NEAR((retina.tool_point_M - Eigen::Vector3d(0.1 * kMm, 0, 0.5 * kMm)).norm(), 0.0,
+              1 * kUm);
   EXPECT_NEAR(retina.gradient_M.z(), -1.0, 1e-6);
   EXPECT_NEAR(retina.tissue_point_M.z(), 1.0 * kMm, 1 * kUm);
   EXPECT_TRUE(checker.IsValid(X));
@@ -116,8 +118,8 @@ TEST(ToolCollision, AMotionThroughAThinCapsuleIsCaught) {
   const ToolCollisionChecker checker(model, probe, std::nullopt, {Tissue::kCapsule});
   const RobotDescription robot = LoadRobotDescription(test::Iriss2RobotFile());
   // The RCM 5 mm above M's origin, the tool along +z_M at θ1 = θ2 = 0.
-  const CalibratedArm arm(robot, Calibration::Nominal(robot, "left",
-                                                      RigidTransform(Eigen::Vector3d(0, 0, -5 * kMm))));
+  const CalibratedArm arm(
+      robot, Calibration::Nominal(robot, "left", RigidTransform(Eigen::Vector3d(0, 0, -5 * kMm))));
   const Eigen::Vector3d home = arm.stage_home();
   const JointVector q0(0, 0, 6.7 * kMm, 0), q1(0, 0, 7.5 * kMm, 0);  // tip z: 1.7 → 2.5 mm
   ASSERT_NEAR(arm.ToolPoseInM(q0, home).translation().z(), 1.7 * kMm, 1e-9);

@@ -65,8 +65,9 @@ Errors Compare(const GeometricScan& scan, const Phantom& p, const std::string& l
   std::sort(errors.begin(), errors.end());
   e.max = errors.back();
   e.p95 = errors[errors.size() * 95 / 100];
-  e.beyond_voxel = static_cast<double>(errors.end() - std::upper_bound(errors.begin(), errors.end(), 20e-6)) /
-                   static_cast<double>(errors.size());
+  e.beyond_voxel =
+      static_cast<double>(errors.end() - std::upper_bound(errors.begin(), errors.end(), 20e-6)) /
+      static_cast<double>(errors.size());
   return e;
 }
 
@@ -93,7 +94,7 @@ TEST(OpticalCorrection, AnteriorRefractionAtTheCorneaAndTheLensIndex) {
     PhantomOptions o;
     o.kind = EyeKind::kAnterior;
     o.seed = seed;
-    o.size = {64, 64, 512};  // 190 µm lateral samples over 12 mm
+    o.size = {64, 64, 512};                            // 190 µm lateral samples over 12 mm
     o.field_of_view = {12 * kMm, 12 * kMm, 16 * kMm};  // deep enough for the lens' back
     o.optics = true;
     const Phantom p = MakePhantom(o);
@@ -135,7 +136,8 @@ TEST(OpticalCorrection, UncorrectedTheLensLooksThickerByItsIndex) {
   // On the optical axis (centre column) the lens' image thickness is n_lens × its thickness.
   const std::int64_t c = raw.grid.Index(raw.grid.nx / 2, raw.grid.ny / 2);
   const double image = raw.Find("lens_posterior")->z[c] - raw.Find("lens_anterior")->z[c];
-  const double real = corrected.Find("lens_posterior")->z[c] - corrected.Find("lens_anterior")->z[c];
+  const double real =
+      corrected.Find("lens_posterior")->z[c] - corrected.Find("lens_anterior")->z[c];
   EXPECT_GT(real, 3.0 * kMm);
   EXPECT_NEAR(image / real, o.media.lens, 0.01);
 }

@@ -24,12 +24,14 @@ TEST(DistanceTransform, EqualsBruteForceOnAnAnisotropicGrid) {
       double best = INFINITY;
       for (std::int64_t q = 0; q < grid.size(); ++q) {
         if (!site[q]) continue;
-        best = std::min(best, std::hypot(grid.X(i) - grid.X(q % grid.nx), grid.Y(j) - grid.Y(q / grid.nx)));
+        best = std::min(
+            best, std::hypot(grid.X(i) - grid.X(q % grid.nx), grid.Y(j) - grid.Y(q / grid.nx)));
       }
       const std::int64_t k = grid.Index(i, j);
       ASSERT_NEAR(d[k], best, 1e-9) << i << "," << j;
       const std::int64_t n = nearest[k];
-      ASSERT_NEAR(std::hypot(grid.X(i) - grid.X(n % grid.nx), grid.Y(j) - grid.Y(n / grid.nx)), best, 1e-9);
+      ASSERT_NEAR(std::hypot(grid.X(i) - grid.X(n % grid.nx), grid.Y(j) - grid.Y(n / grid.nx)),
+                  best, 1e-9);
     }
   }
 }
@@ -52,8 +54,10 @@ TEST(SignedDistanceToSurface, SphereCapIsExactToItsSampling) {
   for (int k = 0; k < 2000; ++k) {
     // A point at a known signed distance along the sphere's radius.
     const double x = u(rng), y = u(rng);
-    const Eigen::Vector3d on = c + R * Eigen::Vector3d(x - c.x(), y - c.y(), 0).normalized() * 0 +
-                               Eigen::Vector3d(x - c.x(), y - c.y(), std::sqrt(R * R - (x - c.x()) * (x - c.x()) - (y - c.y()) * (y - c.y())));
+    const Eigen::Vector3d on =
+        c + R * Eigen::Vector3d(x - c.x(), y - c.y(), 0).normalized() * 0 +
+        Eigen::Vector3d(x - c.x(), y - c.y(),
+                        std::sqrt(R * R - (x - c.x()) * (x - c.x()) - (y - c.y()) * (y - c.y())));
     const Eigen::Vector3d radial = (on - c).normalized();
     const double want = dist(rng);  // positive above (inside the sphere, toward its centre)
     const Eigen::Vector3d p = on - want * radial;
@@ -69,7 +73,8 @@ TEST(SignedRegionDistance, DiscBoundaryWithinHalfANode) {
   std::vector<bool> in(grid.size());
   const double r = 0.6 * kMm;
   for (std::int64_t j = 0; j < grid.ny; ++j) {
-    for (std::int64_t i = 0; i < grid.nx; ++i) in[grid.Index(i, j)] = std::hypot(grid.X(i), grid.Y(j)) <= r;
+    for (std::int64_t i = 0; i < grid.nx; ++i)
+      in[grid.Index(i, j)] = std::hypot(grid.X(i), grid.Y(j)) <= r;
   }
   const std::vector<float> sd = SignedRegionDistance(grid, in);
   for (std::int64_t j = 0; j < grid.ny; j += 3) {
