@@ -76,18 +76,18 @@ void BM_BuildPeakMemory(benchmark::State& state) {
   double added = 0.0;
   for (auto _ : state) {
     bench::ResetPeak();
-    const double before = static_cast<double>(bench::StatusBytes("VmHWM:"));
+    const double before = bench::StatusBytes("VmRSS");
     const AnatomyModel model = BuildAnatomy(input, {});
     benchmark::DoNotOptimize(model.octree_leaf_count());
-    added = static_cast<double>(bench::StatusBytes("VmHWM:")) - before;
+    added = bench::StatusBytes("VmHWM") - before;
   }
   state.SetLabel(std::string(ToString(kind)));
   state.counters["peak_added_MB"] = added / 1e6;
 }
 
 // The 48 G cannula 1 mm above the retina (posterior) or the I/A tip in the anterior chamber
-// above the lens, pointing along +z_M; tissue labels as obstacles (the shaft leaves the scan,
-// so unknown is left out here: otherwise every check would end at once).
+// 1 mm above the lens through a corneal port, pointing along +z_M; tissue labels as obstacles (the
+// shaft leaves the scan, so unknown is left out here: otherwise every check would end at once).
 struct Scene {
   const AnatomyModel& model;
   ToolCollisionChecker checker;
@@ -112,7 +112,16 @@ Scene& SceneOf(EyeKind kind) {
         s->z[model.scan().grid.Index(model.scan().grid.nx / 2, model.scan().grid.ny / 2)];
     const RigidTransform X_MT(Eigen::Matrix3d::Identity(),
                               centre + Eigen::Vector3d(0, 0, z - 1.0 * kMm));
-    return new Scene{model, ToolCollisionChecker(model, tool, std::nullopt, obstacles), X_MT};
+    // Anterior: the shaft enters through a port in the cornea above the tip (the wall it crosses).
+    std::optional<IncisionPort> port;
+    if (k == EyeKind::kAnterior) {
+      const std::int64_t c =
+          model.scan().grid.Index(model.scan().grid.nx / 2, model.scan().grid.ny / 2);
+      const double z_port = 0.5 * (model.scan().Find("cornea_anterior")->z[c] +
+                                   model.scan().Find("cornea_posterior")->z[c]);
+      port = IncisionPort{centre + Eigen::Vector3d(0, 0, z_port), 1.0 * kMm};
+    }
+    return new Scene{model, ToolCollisionChecker(model, tool, port, obstacles), X_MT};
   };
   static Scene* posterior = make(EyeKind::kPosterior);
   static Scene* anterior = make(EyeKind::kAnterior);
@@ -159,7 +168,8 @@ void BM_InCollisionFcl(benchmark::State& state) {
   }
 }
 
-// 1 mm of insertion (d3) toward the tissue, from 1 mm above it.
+// 1 mm of insertion (d3) toward the tissue, from 0.5 mm above the scene's pose (1.5 mm above the
+// tissue) to 0.5 mm below it: a valid motion that ends near the tissue.
 void BM_MotionCheck1mm(benchmark::State& state) {
   const EyeKind kind = state.range(0) == 0 ? EyeKind::kPosterior : EyeKind::kAnterior;
   Scene& scene = SceneOf(kind);
@@ -167,10 +177,11 @@ void BM_MotionCheck1mm(benchmark::State& state) {
       LoadRobotDescription(std::filesystem::path(SCLERA_DATA_DIR) / "robots" / "iriss2.yaml");
   // The RCM 8 mm above the start pose, on the tool axis.
   const double d3 = 8 * kMm;
-  const CalibratedArm arm(robot, Calibration::Nominal(robot, "left",
-                                                      RigidTransform(scene.X_MT.translation() -
-                                                                     Eigen::Vector3d(0, 0, d3))));
-  const JointVector q0(0, 0, d3, 0), q1(0, 0, d3 + 0.9 * kMm, 0);
+  const Eigen::Vector3d start = scene.X_MT.translation() - Eigen::Vector3d(0, 0, 0.5 * kMm);
+  const CalibratedArm arm(
+      robot,
+      Calibration::Nominal(robot, "left", RigidTransform(start - Eigen::Vector3d(0, 0, d3))));
+  const JointVector q0(0, 0, d3, 0), q1(0, 0, d3 + 1.0 * kMm, 0);
   MotionCheck m;
   for (auto _ : state) {
     m = scene.checker.CheckMotion(arm, q0, q1, arm.stage_home());

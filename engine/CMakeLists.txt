@@ -1,6 +1,7 @@
 add_library(sclera_engine
   cli/anatomy_commands.cc
   cli/cli.cc
+  cli/eye_input.cc
   cli/kinematics_commands.cc
   cli/oct_commands.cc
   cli/parse.cc

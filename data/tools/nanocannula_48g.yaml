@@ -29,13 +29,13 @@
 # with the OCT) before it is trusted for clearance margins:
 #   - the carrier tube: 25 G, nominal OD 0.514 mm from the standard needle-gauge table;
 #   - the tip: "48 G" has no entry in the usual gauge tables (they end near 34 G, OD 0.165 mm);
-#     the 40 um OD and 2 mm free length are placeholders for such a nano tip, not vendor data;
+#     the 40 um OD and 2 mm free length are our estimate for such a nano tip (no vendor figure);
 #   - the glue collar where the tip leaves the tube, the bevel angle and the tube length
 #     (about 32 mm beyond the hub, typical of vitreoretinal cannulas) are our estimates.
 
 name: nanocannula_48g
 description: "48 G nano-cannula (MedOne Surgical) for subretinal injection; nominal dimensions"
-shaft: {radius: 0.02 mm, length: 2 mm}   # polyimide tip, OD 0.04 mm (placeholder, see above)
+shaft: {radius: 0.02 mm, length: 2 mm}   # polyimide tip, OD 0.04 mm (estimate, see above)
 parts:
   # Glue collar tapering from the 25 G tube down onto the polyimide tip.
   - {name: collar, shape: cone, from: [0 mm, 0 mm, -3 mm], to: [0 mm, 0 mm, -2 mm],

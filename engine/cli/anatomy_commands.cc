@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/cli/cli.h"
+#include "engine/cli/eye_input.h"
 #include "engine/cli/parse.h"
 #include "geometry/anatomy/anatomy_export.h"
 #include "geometry/anatomy/anatomy_model.h"
@@ -30,31 +31,16 @@ struct Built {
 
 Built Build(const std::string& path, const std::string& kind_text, int index,
             double shaft_diameter_mm, double resolution, bool octree, std::ostream& err) {
-  std::optional<EyeKind> kind;
-  if (!kind_text.empty()) {
-    try {
-      kind = EyeKindFromString(kind_text);
-    } catch (const std::invalid_argument& e) {
-      throw UsageError(std::string("--kind: ") + e.what());
-    }
-  }
   if (!(resolution > 0.0) || !std::isfinite(resolution) || resolution > 1e-3) {
     throw UsageError(fmt::format("--resolution: {} um is not in (0, 1000]", resolution * 1e6));
   }
   if (shaft_diameter_mm < 0.0 || !std::isfinite(shaft_diameter_mm)) {
     throw UsageError(fmt::format("--shaft-diameter: {} mm is not a diameter", shaft_diameter_mm));
   }
+  EyeInput in = OpenEyeVolume(path, kind_text, index);
   Built b;
-  try {
-    b.eye = OpenEye(path, kind);
-  } catch (const std::invalid_argument& e) {
-    throw UsageError(e.what());
-  }
-  if (index < 0 || index >= static_cast<int>(b.eye.volumes.size())) {
-    throw UsageError(fmt::format("--volume: {} is out of range; the eye has {} volume(s)", index,
-                                 b.eye.volumes.size()));
-  }
-  const Volume volume = LoadVolume(b.eye.volumes[static_cast<std::size_t>(index)].file);
+  b.eye = std::move(in.eye);
+  const Volume& volume = in.volume;
   SegmentationOptions seg;
   seg.kind = b.eye.kind;
   seg.axial_resolution = b.eye.scanner.axial_resolution;

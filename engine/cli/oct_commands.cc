@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "engine/cli/cli.h"
+#include "engine/cli/eye_input.h"
 #include "engine/cli/parse.h"
 #include "geometry/oct/eye_phantom.h"
 #include "geometry/oct/recorded_eye.h"
@@ -50,35 +51,6 @@ struct Progress {
     if (percent >= 100) err << "\n";
   }
 };
-
-// The eye and the volume a command works on.
-struct EyeInput {
-  RecordedEye eye;
-  Volume volume;
-};
-
-EyeInput OpenEyeVolume(const std::string& path, const std::string& kind_text, int index) {
-  std::optional<EyeKind> kind;
-  if (!kind_text.empty()) {
-    try {
-      kind = EyeKindFromString(kind_text);
-    } catch (const std::invalid_argument& e) {
-      throw UsageError(std::string("--kind: ") + e.what());
-    }
-  }
-  EyeInput in;
-  try {
-    in.eye = OpenEye(path, kind);
-  } catch (const std::invalid_argument& e) {
-    throw UsageError(e.what());
-  }
-  if (index < 0 || index >= static_cast<int>(in.eye.volumes.size())) {
-    throw UsageError(fmt::format("--volume: {} is out of range; the eye has {} volume(s)", index,
-                                 in.eye.volumes.size()));
-  }
-  in.volume = LoadVolume(in.eye.volumes[static_cast<std::size_t>(index)].file);
-  return in;
-}
 
 Json Mm(const Eigen::Vector3d& p) { return Json::array({p.x() * 1e3, p.y() * 1e3, p.z() * 1e3}); }
 

@@ -73,10 +73,11 @@ int ToolCollisionChecker::Pieces(const Capsule& c, const RigidTransform& X_MT,
     ends[0][1] = b;
     return 1;
   }
-  // The part of the segment inside the port's ball: |a + t(b − a) − c|² ≤ r².
+  // The part of the capsule that reaches into the port's ball: where its axis comes within
+  // r_port + r of the incision point, |a + t(b − a) − c|² ≤ (r_port + r)².
   const Eigen::Vector3d d = b - a, w = a - port_->p_M;
-  const double A = d.squaredNorm(), B = 2.0 * d.dot(w),
-               C = w.squaredNorm() - port_->radius * port_->radius;
+  const double reach = port_->radius + c.radius;
+  const double A = d.squaredNorm(), B = 2.0 * d.dot(w), C = w.squaredNorm() - reach * reach;
   const double disc = B * B - 4.0 * A * C;
   if (A <= 0.0 || disc <= 0.0) {
     ends[0][0] = a;
@@ -104,102 +105,132 @@ int ToolCollisionChecker::Pieces(const Capsule& c, const RigidTransform& X_MT,
   return n;
 }
 
-double ToolCollisionChecker::SegmentMinimum(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
-                                            double radius, TissueSet labels, bool with_margin,
-                                            double stop, Tissue* label, Eigen::Vector3d* point,
-                                            Eigen::Vector3d* gradient) const {
-  const double length = (b - a).norm();
-  const Eigen::Vector3d dir =
-      length > 0.0 ? Eigen::Vector3d((b - a) / length) : Eigen::Vector3d::Zero();
+double ToolCollisionChecker::Value(const SegmentSearch& s, double arc, TissueSet labels,
+                                   bool with_margin, Tissue* label,
+                                   Eigen::Vector3d* gradient) const {
+  const Eigen::Vector3d p = s.a + arc * s.dir;
+  if (with_margin) return model_.MarginDistance(p, labels, label, gradient) - s.radius;
   Tissue only = Tissue::kUnknown;
-  if (!with_margin) {
-    for (Tissue x : kAllTissues) {
-      if (labels.contains(x)) only = x;
-    }
+  for (Tissue x : kAllTissues) {
+    if (labels.contains(x)) only = x;
   }
-  const auto f = [&](double arc, Tissue* t, Eigen::Vector3d* g) {
-    const Eigen::Vector3d p = a + arc * dir;
-    if (with_margin) return model_.MarginDistance(p, labels, t, g) - radius;
-    const LabelDistance d = model_.SignedDistance(only, p);
-    if (t != nullptr) *t = only;
-    if (g != nullptr) *g = d.gradient_M;
-    return d.distance - radius;
-  };
-  double best = kInf, best_arc = 0.0;
-  Tissue best_label = Tissue::kUnknown;
-  const bool validity = stop > -kInf;
-  // The distance is 1-Lipschitz along the segment. For validity, sphere tracing: from a point
-  // with value v ≥ stop nothing within v − stop of arc length can fall below stop. For the
-  // minimum, steps that shrink where the value nears the best so far, then a golden-section
-  // refinement around the best sample.
-  constexpr double kMinStep = 0.25e-6, kMinSample = 10e-6;
-  double arc = 0.0, last_step = 0.0;
-  for (int guard = 0; guard < 1000000; ++guard) {
-    Tissue t = Tissue::kUnknown;
-    const double v = f(arc, &t, nullptr);
-    if (v < best) {
-      best = v;
-      best_arc = arc;
-      best_label = t;
-    }
-    if (!std::isfinite(v) || best < stop || arc >= length) break;
-    last_step = validity ? std::max(v - stop, kMinStep)
-                         : std::max(v - best, 0.0) + std::max(0.25 * v, kMinSample);
-    arc = std::min(length, arc + last_step);
-  }
-  if (!validity && std::isfinite(best) && length > 0.0) {
-    double lo = std::max(0.0, best_arc - std::max(last_step, kMinSample)),
-           hi = std::min(length, best_arc + std::max(last_step, kMinSample));
-    constexpr double kPhi = 0.6180339887498949;
-    double x1 = hi - kPhi * (hi - lo), x2 = lo + kPhi * (hi - lo);
-    double f1 = f(x1, nullptr, nullptr), f2 = f(x2, nullptr, nullptr);
-    for (int it = 0; it < 20 && hi - lo > 0.1e-6; ++it) {
-      if (f1 < f2) {
-        hi = x2;
-        x2 = x1;
-        f2 = f1;
-        x1 = hi - kPhi * (hi - lo);
-        f1 = f(x1, nullptr, nullptr);
-      } else {
-        lo = x1;
-        x1 = x2;
-        f1 = f2;
-        x2 = lo + kPhi * (hi - lo);
-        f2 = f(x2, nullptr, nullptr);
-      }
-    }
-    const double x = f1 < f2 ? x1 : x2;
-    if (std::min(f1, f2) < best) {
-      best = std::min(f1, f2);
-      best_arc = x;
-    }
-  }
-  if (label != nullptr) *label = best_label;
-  if (point != nullptr) *point = a + best_arc * dir;
-  if (gradient != nullptr) {
-    Eigen::Vector3d g = Eigen::Vector3d::Zero();
-    (void)f(best_arc, nullptr, &g);
-    *gradient = g;
-  }
-  return best;
+  const LabelDistance d = model_.SignedDistance(only, p);
+  if (label != nullptr) *label = only;
+  if (gradient != nullptr) *gradient = d.gradient_M;
+  return d.distance - s.radius;
 }
 
-double ToolCollisionChecker::MarginDistance(const RigidTransform& X_MT, Tissue* nearest) const {
-  double best = kInf;
+ToolCollisionChecker::SegmentSearch ToolCollisionChecker::Coarse(const Eigen::Vector3d& a,
+                                                                 const Eigen::Vector3d& b,
+                                                                 double radius, TissueSet labels,
+                                                                 bool with_margin,
+                                                                 double stop) const {
+  SegmentSearch s;
+  s.a = a;
+  s.length = (b - a).norm();
+  s.dir = s.length > 0.0 ? Eigen::Vector3d((b - a) / s.length) : Eigen::Vector3d::Zero();
+  s.radius = radius;
+  // The distance is 1-Lipschitz along the segment: from a sample of value v, nothing within
+  // arc length h can be below v − h. For validity (a finite `stop`) that is sphere tracing:
+  // steps of v − stop. For the minimum, steps of (v − best) + max(|v| / 4, 1 µm): long where the
+  // value is far above the best so far, short near it.
+  constexpr double kMinStep = 0.25e-6, kMinSample = 1e-6;
+  const bool validity = stop > -kInf;
+  double arc = 0.0;
+  for (int guard = 0; guard < 1000000; ++guard) {
+    Tissue t = Tissue::kUnknown;
+    const double v = Value(s, arc, labels, with_margin, &t, nullptr);
+    if (v < s.value) {
+      s.value = v;
+      s.arc = arc;
+      s.label = t;
+    }
+    if (!std::isfinite(v) || s.value < stop || arc >= s.length) {
+      s.lower_bound = std::min(s.lower_bound, v);
+      break;
+    }
+    const double step =
+        std::min(s.length - arc,
+                 validity ? std::max(v - stop, kMinStep)
+                          : std::max(v - s.value, 0.0) + std::max(0.25 * std::abs(v), kMinSample));
+    s.lower_bound = std::min(s.lower_bound, v - step);
+    if (arc == s.arc) s.bracket = step;
+    arc += step;
+  }
+  s.bracket = std::max(s.bracket, kMinSample);
+  return s;
+}
+
+void ToolCollisionChecker::Refine(SegmentSearch* s, TissueSet labels, bool with_margin,
+                                  Eigen::Vector3d* point, Eigen::Vector3d* gradient) const {
+  Eigen::Vector3d g = Eigen::Vector3d::Zero();
+  if (std::isfinite(s->value) && s->length > 0.0) {
+    (void)Value(*s, s->arc, labels, with_margin, nullptr, &g);
+    const double slope = g.dot(s->dir);
+    const bool at_end = (s->arc <= 0.0 && slope >= 0.0) || (s->arc >= s->length && slope <= 0.0);
+    if (!at_end) {
+      double lo = std::max(0.0, s->arc - s->bracket), hi = std::min(s->length, s->arc + s->bracket);
+      constexpr double kPhi = 0.6180339887498949;
+      double x1 = hi - kPhi * (hi - lo), x2 = lo + kPhi * (hi - lo);
+      double f1 = Value(*s, x1, labels, with_margin, nullptr, nullptr);
+      double f2 = Value(*s, x2, labels, with_margin, nullptr, nullptr);
+      for (int it = 0; it < 12 && hi - lo > 0.1e-6; ++it) {
+        if (f1 < f2) {
+          hi = x2;
+          x2 = x1;
+          f2 = f1;
+          x1 = hi - kPhi * (hi - lo);
+          f1 = Value(*s, x1, labels, with_margin, nullptr, nullptr);
+        } else {
+          lo = x1;
+          x1 = x2;
+          f1 = f2;
+          x2 = lo + kPhi * (hi - lo);
+          f2 = Value(*s, x2, labels, with_margin, nullptr, nullptr);
+        }
+      }
+      const double best = std::min(f1, f2);
+      if (best < s->value) {
+        s->value = best;
+        s->arc = f1 < f2 ? x1 : x2;
+        s->value = Value(*s, s->arc, labels, with_margin, &s->label, &g);
+      }
+    }
+  }
+  if (point != nullptr) *point = s->a + s->arc * s->dir;
+  if (gradient != nullptr) *gradient = g;
+}
+
+ToolCollisionChecker::SegmentSearch ToolCollisionChecker::Least(const RigidTransform& X_MT,
+                                                                TissueSet labels, bool with_margin,
+                                                                int* part, Eigen::Vector3d* point,
+                                                                Eigen::Vector3d* gradient,
+                                                                bool refine) const {
+  SegmentSearch best;
+  int best_part = -1;
+  double lower_bound = kInf;
   Eigen::Vector3d ends[2][2];
   for (const Capsule& c : capsules_) {
     const int n = Pieces(c, X_MT, ends);
     for (int k = 0; k < n; ++k) {
-      Tissue t = Tissue::kUnknown;
-      const double d = SegmentMinimum(ends[k][0], ends[k][1], c.radius, obstacles_, true, -kInf, &t,
-                                      nullptr, nullptr);
-      if (d < best) {
-        best = d;
-        if (nearest != nullptr) *nearest = t;
+      const SegmentSearch s = Coarse(ends[k][0], ends[k][1], c.radius, labels, with_margin, -kInf);
+      lower_bound = std::min(lower_bound, s.lower_bound);
+      if (s.value < best.value) {
+        best = s;
+        best_part = c.part;
       }
     }
   }
+  if (refine) Refine(&best, labels, with_margin, point, gradient);
+  best.lower_bound = std::min(lower_bound, best.value);
+  if (part != nullptr) *part = best_part;
   return best;
+}
+
+double ToolCollisionChecker::MarginDistance(const RigidTransform& X_MT, Tissue* nearest) const {
+  const SegmentSearch s = Least(X_MT, obstacles_, true, nullptr, nullptr, nullptr, true);
+  if (nearest != nullptr) *nearest = s.label;
+  return s.value;
 }
 
 bool ToolCollisionChecker::IsValid(const RigidTransform& X_MT, Tissue* violated) const {
@@ -207,12 +238,10 @@ bool ToolCollisionChecker::IsValid(const RigidTransform& X_MT, Tissue* violated)
   for (const Capsule& c : capsules_) {
     const int n = Pieces(c, X_MT, ends);
     for (int k = 0; k < n; ++k) {
-      Tissue t = Tissue::kUnknown;
       // Stop at the first point below the margin; otherwise march with steps of the clearance.
-      const double d = SegmentMinimum(ends[k][0], ends[k][1], c.radius, obstacles_, true, 0.0, &t,
-                                      nullptr, nullptr);
-      if (d < 0.0) {
-        if (violated != nullptr) *violated = t;
+      const SegmentSearch s = Coarse(ends[k][0], ends[k][1], c.radius, obstacles_, true, 0.0);
+      if (s.value < 0.0) {
+        if (violated != nullptr) *violated = s.label;
         return false;
       }
     }
@@ -222,25 +251,18 @@ bool ToolCollisionChecker::IsValid(const RigidTransform& X_MT, Tissue* violated)
 
 void ToolCollisionChecker::Clearance(const RigidTransform& X_MT,
                                      std::array<LabelClearance, kNumTissues>* out) const {
-  for (LabelClearance& c : *out) c = LabelClearance{};
-  Eigen::Vector3d ends[2][2];
   for (Tissue label : kAllTissues) {
-    LabelClearance& best = (*out)[static_cast<int>(label)];
-    for (const Capsule& c : capsules_) {
-      const int n = Pieces(c, X_MT, ends);
-      for (int k = 0; k < n; ++k) {
-        Eigen::Vector3d point, gradient;
-        const double d = SegmentMinimum(ends[k][0], ends[k][1], c.radius, TissueSet{label}, false,
-                                        -kInf, nullptr, &point, &gradient);
-        if (d < best.clearance) {
-          best.clearance = d;
-          best.tool_point_M = point;
-          best.gradient_M = gradient;
-          best.tissue_point_M = point - (d + c.radius) * gradient;
-          best.part = c.part;
-        }
-      }
-    }
+    LabelClearance& c = (*out)[static_cast<int>(label)];
+    c = LabelClearance{};
+    int part = -1;
+    Eigen::Vector3d point, gradient;
+    const SegmentSearch s = Least(X_MT, TissueSet{label}, false, &part, &point, &gradient, true);
+    if (!std::isfinite(s.value)) continue;
+    c.clearance = s.value;
+    c.tool_point_M = point;
+    c.gradient_M = gradient;
+    c.tissue_point_M = point - (s.value + s.radius) * gradient;
+    c.part = part;
   }
 }
 
@@ -296,8 +318,11 @@ MotionCheck ToolCollisionChecker::CheckMotion(const CalibratedArm& arm, const Jo
   double s = 0.0, step = 1.0 / 64.0;
   RigidTransform X = pose(0.0);
   for (int guard = 0; guard < 1000000; ++guard) {
-    Tissue t = Tissue::kUnknown;
-    const double d = MarginDistance(X, &t);
+    // A certified lower bound of the clearance left (never the sampled minimum, which may
+    // overstate it between samples).
+    const SegmentSearch least = Least(X, obstacles_, true, nullptr, nullptr, nullptr, false);
+    const double d = least.lower_bound;
+    const Tissue t = least.label;
     ++out.evaluations;
     if (d < tolerance) {
       out.valid = false;

@@ -15,9 +15,9 @@
 
 namespace sclera {
 
-/// The incision: a ball of `radius` around `p_M` on the eye wall. Any part of a tool's shaft
-/// (the parts whose axis lies on the tool axis) inside it is exempt from collision there, and
-/// only there.
+/// The incision: a ball of `radius` around `p_M` on the eye wall. Where the tool's shaft (the
+/// parts whose axis lies on the tool axis) reaches into it, that stretch of the shaft is exempt
+/// from collision; everywhere else, and for every other part, tissue counts.
 struct IncisionPort {
   Eigen::Vector3d p_M = Eigen::Vector3d::Zero();
   double radius = 0.0;
@@ -97,10 +97,30 @@ class ToolCollisionChecker {
   };
   // The capsule's segment in M after the port's exemption: up to two pieces.
   int Pieces(const Capsule& c, const RigidTransform& X_MT, Eigen::Vector3d (*ends)[2]) const;
-  // min over the segment of (MarginDistance over `labels` − radius), early exit below `stop`.
-  double SegmentMinimum(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double radius,
-                        TissueSet labels, bool with_margin, double stop, Tissue* label,
-                        Eigen::Vector3d* point, Eigen::Vector3d* gradient) const;
+  // One segment's search for the least (distance − radius) over `labels` (with their margins
+  // subtracted when `with_margin`, else the single label's plain signed distance).
+  struct SegmentSearch {
+    Eigen::Vector3d a, dir;
+    double length = 0.0, radius = 0.0;
+    double value = std::numeric_limits<double>::infinity();  // least sampled value
+    double arc = 0.0;                                        // where
+    double bracket = 0.0;  // the step around it within which the true minimum may lie
+    double lower_bound = std::numeric_limits<double>::infinity();  // certified: ≤ the minimum
+    Tissue label = Tissue::kUnknown;
+  };
+  double Value(const SegmentSearch& s, double arc, TissueSet labels, bool with_margin,
+               Tissue* label, Eigen::Vector3d* gradient) const;
+  // Samples the segment (1-Lipschitz steps); stops early once a value falls below `stop`.
+  SegmentSearch Coarse(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double radius,
+                       TissueSet labels, bool with_margin, double stop) const;
+  // Narrows the sampled minimum down (golden section, unless it lies at an end and the slope
+  // there says so) and returns the point and gradient there.
+  void Refine(SegmentSearch* s, TissueSet labels, bool with_margin, Eigen::Vector3d* point,
+              Eigen::Vector3d* gradient) const;
+  // The least value over every part (after the port's exemption), refined where it is least
+  // when `refine` (the certified lower bound needs no refinement).
+  SegmentSearch Least(const RigidTransform& X_MT, TissueSet labels, bool with_margin, int* part,
+                      Eigen::Vector3d* point, Eigen::Vector3d* gradient, bool refine) const;
 
   const AnatomyModel& model_;
   ToolDescription tool_;

@@ -185,18 +185,20 @@ double SignedDistanceToSurface(const LateralField& h, const Eigen::Vector3d& p_A
   Eigen::Vector2d q = p_A.head<2>();
   Eigen::Vector2d g;
   double hq = h.Sample(q.x(), q.y(), &g);
+  // The sign comes from the vertical offset at p (which never lies).
+  const double vertical = p_A.z() - hq;
   Eigen::Vector3d n(-g.x(), -g.y(), 1.0);
   n.normalize();
-  double d = (p_A.z() - hq) * n.z();  // > 0 below the surface
+  double d = vertical * n.z();  // > 0 below the surface
   for (int iteration = 0; iteration < 3; ++iteration) {
-    const Eigen::Vector3d foot = p_A - d * n;
-    q = foot.head<2>();
+    const Eigen::Vector2d foot = (p_A - d * n).head<2>();
+    const bool settled = (foot - q).squaredNorm() < 1e-18;  // the foot moved < 1 nm
+    q = foot;
     hq = h.Sample(q.x(), q.y(), &g);
     n = Eigen::Vector3d(-g.x(), -g.y(), 1.0).normalized();
     d = (p_A - Eigen::Vector3d(q.x(), q.y(), hq)).dot(n);
+    if (settled) break;
   }
-  // The projection's distance, with the sign of the vertical offset at p (which never lies).
-  const double vertical = p_A.z() - h.Sample(p_A.x(), p_A.y());
   const double sign = vertical > 0.0 ? -1.0 : 1.0;  // below → negative
   const double distance = vertical == 0.0 ? 0.0 : std::abs(d);
   if (gradient != nullptr) {
