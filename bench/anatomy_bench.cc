@@ -6,7 +6,10 @@
 //
 //   build/bench/anatomy_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 
+#include <malloc.h>
+
 #include <cstdint>
+#include <memory>
 #include <string>
 
 #include <benchmark/benchmark.h>
@@ -54,35 +57,44 @@ const AnatomyModel& Model(EyeKind kind) {
   return kind == EyeKind::kPosterior ? posterior : anterior;
 }
 
-// range(0): 0 posterior, 1 anterior.
+// range(0): 0 posterior, 1 anterior. The model's destruction is not timed.
 void BM_Build(benchmark::State& state) {
   const EyeKind kind = state.range(0) == 0 ? EyeKind::kPosterior : EyeKind::kAnterior;
   const AnatomyInput input = Input(Eye(kind));
   std::size_t leaves = 0, bytes = 0;
   for (auto _ : state) {
-    const AnatomyModel model = BuildAnatomy(input, {});
-    leaves = model.octree_leaf_count();
-    bytes = model.octree_memory_bytes();
-    benchmark::DoNotOptimize(leaves);
+    auto model = std::make_unique<AnatomyModel>(BuildAnatomy(input, {}));
+    leaves = model->octree_leaf_count();
+    bytes = model->octree_memory_bytes();
+    state.PauseTiming();
+    model.reset();
+    state.ResumeTiming();
   }
   state.SetLabel(std::string(ToString(kind)));
   state.counters["leaves"] = static_cast<double>(leaves);
   state.counters["tree_MB"] = static_cast<double>(bytes) / 1e6;
 }
 
-void BM_BuildPeakMemory(benchmark::State& state) {
+// Memory the built model holds (heap in use after the build minus before, mallinfo2: freed
+// blocks kept by the allocator would hide it from the resident-set peak), and the resident
+// peak the build added over the resident size before it.
+void BM_BuildMemory(benchmark::State& state) {
   const EyeKind kind = state.range(0) == 0 ? EyeKind::kPosterior : EyeKind::kAnterior;
   const AnatomyInput input = Input(Eye(kind));
-  double added = 0.0;
+  double held = 0.0, peak = 0.0;
   for (auto _ : state) {
+    malloc_trim(0);
     bench::ResetPeak();
-    const double before = bench::StatusBytes("VmRSS");
+    const double rss_before = bench::StatusBytes("VmRSS");
+    const double in_use_before = static_cast<double>(mallinfo2().uordblks);
     const AnatomyModel model = BuildAnatomy(input, {});
     benchmark::DoNotOptimize(model.octree_leaf_count());
-    added = bench::StatusBytes("VmHWM") - before;
+    held = static_cast<double>(mallinfo2().uordblks) - in_use_before;
+    peak = bench::StatusBytes("VmHWM") - rss_before;
   }
   state.SetLabel(std::string(ToString(kind)));
-  state.counters["peak_added_MB"] = added / 1e6;
+  state.counters["model_MB"] = held / 1e6;
+  state.counters["peak_added_MB"] = peak / 1e6;
 }
 
 // The 48 G cannula 1 mm above the retina (posterior) or the I/A tip in the anterior chamber
@@ -192,7 +204,7 @@ void BM_MotionCheck1mm(benchmark::State& state) {
 }
 
 BENCHMARK(BM_Build)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_BuildPeakMemory)->Arg(0)->Arg(1)->Iterations(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_BuildMemory)->Arg(0)->Arg(1)->Iterations(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_IsValid)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_MarginDistanceWithGradient)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_ClearanceAllLabels)->Arg(0)->Arg(1)->Unit(benchmark::kMicrosecond);

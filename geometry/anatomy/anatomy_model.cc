@@ -1,9 +1,11 @@
 #include "geometry/anatomy/anatomy_model.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <thread>
 #include <utility>
 
 #include <fmt/format.h>
@@ -30,6 +32,13 @@ class LabelTree : public octomap::OcTree {
     }
     return root;
   }
+  /// Node counts of trees used only as node factories on this tree's nodes (see BuildOctree).
+  void AddNodes(const LabelTree& factory) {
+    tree_size += factory.tree_size;
+    size_changed = true;
+  }
+  /// A tree used as a node factory never owns a root; its count starts at zero.
+  void StartFactory() { tree_size = 0; }
 };
 
 }  // namespace
@@ -457,10 +466,18 @@ void AnatomyModel::BuildOctree() {
                         abs_row2 = R_AM.row(2).cwiseAbs();
 
   // Classify the cube of half-size h at centre c (scan M): the label covering all of it, or
-  // (mixed) the highest-priority label it touches.
-  const auto classify = [&](const Eigen::Vector3d& c_M, double h, Tissue* label) -> bool {
-    const Eigen::Vector3d c = R_AM * c_M + p_AM;
-    const Eigen::Vector3d e(h * abs_row0.sum(), h * abs_row1.sum(), h * abs_row2.sum());
+  // (mixed) the highest-priority label it touches. Only the pieces in `candidates` (those
+  // its parent touched; bit 31: the outside) can touch it; `touched` receives those that do.
+  constexpr std::uint32_t kOutsideBit = 1u << 31;
+  // The cube's half extents along A's axes per unit half-size.
+  const Eigen::Vector3d extent_per_h(abs_row0.sum(), abs_row1.sum(), abs_row2.sum());
+  const auto classify = [&](const Eigen::Vector3d& c, double h, std::uint32_t candidates,
+                            Tissue* label, std::uint32_t* touched) -> bool {
+    *touched = 0;
+    // Shrunk by 1 nm, so that a cell whose face lies exactly on a boundary (the key grid and
+    // the scan's grid often align) is not taken to straddle it by rounding.
+    constexpr double kEps = 1e-9;
+    const Eigen::Vector3d e = h * extent_per_h - Eigen::Vector3d::Constant(kEps);
     const double x0 = c.x() - e.x(), x1 = c.x() + e.x(), y0 = c.y() - e.y(), y1 = c.y() + e.y();
     const double z0 = c.z() - e.z(), z1 = c.z() + e.z();
     // Beyond the grid (by more than half a node) counts as the unobserved outside.
@@ -470,6 +487,7 @@ void AnatomyModel::BuildOctree() {
         x1 < grid.x0 - hx || x0 > x_last + hx || y1 < grid.y0 - hy || y0 > y_last + hy;
     if (all_beyond) {
       *label = Tissue::kUnknown;
+      *touched = kOutsideBit;
       return true;
     }
     const std::int64_t i0 = std::clamp<std::int64_t>(
@@ -496,22 +514,29 @@ void AnatomyModel::BuildOctree() {
         best = t;
       }
     };
-    const Piece& outside = pieces_.back();
-    bool outside_touch = beyond;
-    bool outside_all = true;
-    for (std::int64_t j = j0; j <= j1; ++j) {
-      for (std::int64_t i = i0; i <= i1; ++i) {
-        const bool in = outside.present[grid.Index(i, j)];
-        outside_touch = outside_touch || in;
-        outside_all = outside_all && in;
+    if (candidates & kOutsideBit) {
+      const Piece& outside = pieces_.back();
+      bool outside_touch = beyond;
+      bool outside_all = true;
+      for (std::int64_t j = j0; j <= j1; ++j) {
+        for (std::int64_t i = i0; i <= i1; ++i) {
+          const bool in = outside.present[grid.Index(i, j)];
+          outside_touch = outside_touch || in;
+          outside_all = outside_all && in;
+        }
+      }
+      if (outside_all) {
+        *label = Tissue::kUnknown;
+        *touched = kOutsideBit;
+        return true;
+      }
+      if (outside_touch) {
+        touch(Tissue::kUnknown);
+        *touched |= kOutsideBit;
       }
     }
-    if (outside_all) {
-      *label = Tissue::kUnknown;
-      return true;
-    }
-    if (outside_touch) touch(Tissue::kUnknown);
     for (std::size_t k = 0; k + 1 < pieces_.size(); ++k) {
+      if (!(candidates & (1u << k))) continue;
       const Piece& piece = pieces_[k];
       if (piece.box_max.z() < z0 || piece.box_min.z() > z1) continue;
       bool overlap = false, cover = !beyond;
@@ -529,9 +554,13 @@ void AnatomyModel::BuildOctree() {
       }
       if (cover) {
         *label = piece.label;
+        *touched = 1u << k;
         return true;
       }
-      if (overlap) touch(piece.label);
+      if (overlap) {
+        touch(piece.label);
+        *touched |= 1u << k;
+      }
     }
     *label = best;
     return touching > 0 && all_same;
@@ -561,45 +590,148 @@ void AnatomyModel::BuildOctree() {
   const unsigned max_depth = tree->getTreeDepth();
   unsigned coarse_depth = max_depth;
   while (coarse_depth > 0 && tree->getNodeSize(coarse_depth) < 0.3e-3) --coarse_depth;
-  const auto slab_distance = [&](const Eigen::Vector3d& c_M, double h) {
-    const Eigen::Vector3d c = R_AM * c_M + p_AM;
-    const Eigen::Vector3d e(h * abs_row0.sum(), h * abs_row1.sum(), h * abs_row2.sum());
+  const auto slab_distance = [&](const Eigen::Vector3d& c, double h) {
+    const Eigen::Vector3d e = h * extent_per_h;
     const Eigen::Vector3d gap = (slab_lo - (c + e)).cwiseMax((c - e) - slab_hi).cwiseMax(0.0);
     return gap.norm();
   };
+  // Child i's offset from its parent's centre, per unit half-size, in M and in A.
+  std::array<Eigen::Vector3d, 8> child_M, child_A;
+  for (unsigned i = 0; i < 8; ++i) {
+    child_M[i] = Eigen::Vector3d((i & 1) ? 0.5 : -0.5, (i & 2) ? 0.5 : -0.5, (i & 4) ? 0.5 : -0.5);
+    child_A[i] = R_AM * child_M[i];
+  }
 
-  const TissueSet occupied = options_.occupied;
-  const auto recurse = [&](auto&& self, octomap::OcTreeNode* node, const Eigen::Vector3d& c,
-                           double h, unsigned depth) -> void {
+  // A cell's classification: final (a leaf: homogeneous, at its depth limit, or far) or mixed.
+  struct Cell {
+    Eigen::Vector3d c;    // centre in the scan's M
+    Eigen::Vector3d c_A;  // and in A
+    bool final = false;
     Tissue label = Tissue::kUnknown;
-    const double gap = slab_distance(c, h);
-    const bool homogeneous = gap > 50e-3 || classify(c, h, &label);
-    const unsigned depth_limit = gap > 1e-3 ? coarse_depth : max_depth;
-    if (homogeneous || depth >= depth_limit) {
-      node->setLogOdds(EncodeLabel(label, occupied.contains(label)));
+    std::uint32_t touched = 0;
+  };
+  const auto evaluate = [&](const Eigen::Vector3d& c, const Eigen::Vector3d& c_A, double h,
+                            unsigned depth, std::uint32_t candidates) {
+    Cell cell;
+    cell.c = c;
+    cell.c_A = c_A;
+    const double gap = slab_distance(c_A, h);
+    if (gap > 50e-3) {
+      cell.final = true;
+      return cell;
+    }
+    const bool homogeneous = classify(c_A, h, candidates, &cell.label, &cell.touched);
+    cell.final = homogeneous || depth >= (gap > 1e-3 ? coarse_depth : max_depth);
+    return cell;
+  };
+  const TissueSet occupied = options_.occupied;
+  const auto value_of = [&](Tissue t) { return EncodeLabel(t, occupied.contains(t)); };
+  // Children are classified before any is created: eight equal leaves make this node a leaf
+  // with no allocation at all (a pruned tree by construction). Nodes are created through
+  // `factory`: a LabelTree whose only role is to allocate (and count) nodes, so that threads
+  // can grow disjoint subtrees of `tree` at once. Mixed cells at depth `split` become tasks
+  // when `tasks` is non-null.
+  constexpr unsigned kSplitDepth = 9;
+  struct Task {
+    octomap::OcTreeNode* node;
+    Cell cell;
+    double h;
+    unsigned depth;
+  };
+  const auto recurse = [&](auto&& self, LabelTree& factory, octomap::OcTreeNode* node,
+                           const Cell& cell, double h, unsigned depth,
+                           std::vector<Task>* tasks) -> void {
+    if (tasks != nullptr && depth == kSplitDepth) {
+      tasks->push_back({node, cell, h, depth});
       return;
     }
-    float first = 0.0f;
+    std::array<Cell, 8> children;
     bool same = true;
     for (unsigned i = 0; i < 8; ++i) {
-      octomap::OcTreeNode* child = tree->createNodeChild(node, i);
-      const Eigen::Vector3d cc(c.x() + ((i & 1) ? 0.5 : -0.5) * h,
-                               c.y() + ((i & 2) ? 0.5 : -0.5) * h,
-                               c.z() + ((i & 4) ? 0.5 : -0.5) * h);
-      self(self, child, cc, 0.5 * h, depth + 1);
-      const bool leaf = !tree->nodeHasChildren(child);
-      if (i == 0) first = child->getLogOdds();
-      same = same && leaf && child->getLogOdds() == first;
+      children[i] = evaluate(cell.c + h * child_M[i], cell.c_A + h * child_A[i], 0.5 * h, depth + 1,
+                             cell.touched);
+      same = same && children[i].final && children[i].label == children[0].label;
     }
     if (same) {
-      tree->pruneNode(node);  // eight equal leaves: one leaf with their value
+      node->setLogOdds(value_of(children[0].label));
+      return;
+    }
+    for (unsigned i = 0; i < 8; ++i) {
+      octomap::OcTreeNode* child = factory.createNodeChild(node, i);
+      if (children[i].final) {
+        child->setLogOdds(value_of(children[i].label));
+      } else {
+        self(self, factory, child, children[i], 0.5 * h, depth + 1, tasks);
+      }
+    }
+    if (tasks == nullptr) {
+      // Mixed children that all came out as one leaf value make one leaf.
+      float first = 0.0f;
+      bool equal = true;
+      for (unsigned i = 0; i < 8 && equal; ++i) {
+        const octomap::OcTreeNode* child = factory.getNodeChild(node, i);
+        if (i == 0) first = child->getLogOdds();
+        equal = !factory.nodeHasChildren(child) && child->getLogOdds() == first;
+      }
+      if (equal) {
+        factory.pruneNode(node);
+      } else {
+        node->setLogOdds(node->getMaxChildLogOdds());
+      }
+    }
+  };
+  // The same pruning and inner values, bottom-up over the levels above the split, once the
+  // tasks are done.
+  const auto finish = [&](auto&& self, octomap::OcTreeNode* node, unsigned depth) -> void {
+    if (depth >= kSplitDepth || !tree->nodeHasChildren(node)) return;
+    float first = 0.0f;
+    bool equal = true;
+    for (unsigned i = 0; i < 8; ++i) {
+      octomap::OcTreeNode* child = tree->getNodeChild(node, i);
+      self(self, child, depth + 1);
+      if (i == 0) first = child->getLogOdds();
+      equal = equal && !tree->nodeHasChildren(child) && child->getLogOdds() == first;
+    }
+    if (equal) {
+      tree->pruneNode(node);
     } else {
       node->setLogOdds(node->getMaxChildLogOdds());
     }
   };
   const double root_half = tree->getNodeSize(0) * 0.5;
   // octomap's root is centred on the origin of its key space (coordinate 0).
-  recurse(recurse, tree->EnsureRoot(), Eigen::Vector3d::Zero(), root_half, 0);
+  const Cell root = evaluate(Eigen::Vector3d::Zero(), p_AM, root_half, 0, ~0u);
+  octomap::OcTreeNode* root_node = tree->EnsureRoot();
+  if (root.final) {
+    root_node->setLogOdds(value_of(root.label));
+  } else {
+    std::vector<Task> tasks;
+    recurse(recurse, *tree, root_node, root, root_half, 0, &tasks);
+    // The subtrees below the split are disjoint: grow them on all cores, each through its own
+    // node factory, then count their nodes into the tree. The result does not depend on the
+    // number of threads.
+    const unsigned n_threads =
+        std::max(1u, std::min<unsigned>(std::thread::hardware_concurrency(),
+                                        static_cast<unsigned>(tasks.size())));
+    std::vector<std::unique_ptr<LabelTree>> factories;
+    for (unsigned t = 0; t < n_threads; ++t) {
+      factories.push_back(std::make_unique<LabelTree>(options_.resolution));
+      factories.back()->StartFactory();
+    }
+    std::atomic<std::size_t> next{0};
+    const auto work = [&](unsigned t) {
+      for (std::size_t k = next++; k < tasks.size(); k = next++) {
+        const Task& task = tasks[k];
+        recurse(recurse, *factories[t], task.node, task.cell, task.h, task.depth, nullptr);
+      }
+    };
+    std::vector<std::thread> threads;
+    for (unsigned t = 1; t < n_threads; ++t) threads.emplace_back(work, t);
+    work(0);
+    for (std::thread& th : threads) th.join();
+    for (const auto& f : factories) tree->AddNodes(*f);
+    finish(finish, root_node, 0);
+  }
   octree_ = std::move(tree);
 }
 

@@ -216,6 +216,8 @@ TEST(AnatomyModel, OctreeLabelsMatchTheRegionsAndKeepAThinCapsule) {
   const AnatomyModel model(scan, EyeKind::kAnterior, options);
   ASSERT_NE(model.octree(), nullptr);
   const octomap::OcTree& tree = *model.octree();
+  // Built on several threads through node factories: the node count still adds up.
+  EXPECT_EQ(tree.size(), tree.calcNumNodes());
   std::mt19937 rng(5);
   std::uniform_real_distribution<double> u(-1.4 * kMm, 1.4 * kMm), z(-0.2 * kMm, 2.6 * kMm);
   int checked = 0;
