@@ -29,13 +29,10 @@ struct Built {
   std::optional<Occluder> tool;
 };
 
-Built Build(const std::string& path, const std::string& kind_text, int index,
-            double shaft_diameter_mm, double resolution, bool octree, std::ostream& err) {
+Built Build(const std::string& path, const std::string& kind_text, int index, double shaft_radius,
+            double resolution, bool octree, std::ostream& err) {
   if (!(resolution > 0.0) || !std::isfinite(resolution) || resolution > 1e-3) {
     throw UsageError(fmt::format("--resolution: {} um is not in (0, 1000]", resolution * 1e6));
-  }
-  if (shaft_diameter_mm < 0.0 || !std::isfinite(shaft_diameter_mm)) {
-    throw UsageError(fmt::format("--shaft-diameter: {} mm is not a diameter", shaft_diameter_mm));
   }
   EyeInput in = OpenEyeVolume(path, kind_text, index);
   Built b;
@@ -52,9 +49,9 @@ Built Build(const std::string& path, const std::string& kind_text, int index,
   AnatomyOptions options;
   options.resolution = resolution;
   options.build_octree = octree;
-  if (shaft_diameter_mm > 0.0) {
+  if (shaft_radius > 0.0) {
     ToolLocalizationOptions lo;
-    lo.shaft_radius = 0.5e-3 * shaft_diameter_mm;
+    lo.shaft_radius = shaft_radius;
     const ToolLocalization r = LocalizeTool(volume, lo);
     if (r.status == ToolLocalizationStatus::kOk) {
       b.tool = Occluder{r.p_M_tip, r.z_M_tool, lo.shaft_radius};
@@ -68,23 +65,14 @@ Built Build(const std::string& path, const std::string& kind_text, int index,
   return b;
 }
 
-Eigen::Vector3d ParsePointMm(const std::string& text) {
-  double x = 0, y = 0, z = 0;
-  char extra = 0;
-  if (std::sscanf(text.c_str(), "%lf,%lf,%lf%c", &x, &y, &z, &extra) != 3 || !std::isfinite(x) ||
-      !std::isfinite(y) || !std::isfinite(z)) {
-    throw UsageError("--point: '" + text + "' is not x,y,z in mm (e.g. 0.1,-0.2,1.5)");
-  }
-  return Eigen::Vector3d(x, y, z) * 1e-3;
-}
-
 }  // namespace
 
 int RunAnatomyBuild(const AnatomyBuildCliOptions& o, std::ostream& out, std::ostream& err) {
   if (o.out.empty()) throw UsageError("--out: an output folder is needed");
   const auto start = std::chrono::steady_clock::now();
   const Built b =
-      Build(o.eye, o.kind, o.volume_index, o.shaft_diameter_mm, o.resolution_um * 1e-6, true, err);
+      Build(o.eye, o.kind, o.volume_index, ShaftRadius(o.tool, o.shaft_diameter_mm, false),
+            o.resolution_um * 1e-6, true, err);
   const double build_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::filesystem::create_directories(o.out);
@@ -127,8 +115,9 @@ int RunAnatomyBuild(const AnatomyBuildCliOptions& o, std::ostream& out, std::ost
 int RunAnatomyQuery(const AnatomyQueryCliOptions& o, std::ostream& out, std::ostream& err) {
   if (o.points.empty()) throw UsageError("--point: at least one point x,y,z (mm) is needed");
   std::vector<Eigen::Vector3d> points;
-  for (const std::string& p : o.points) points.push_back(ParsePointMm(p));
-  const Built b = Build(o.eye, o.kind, o.volume_index, o.shaft_diameter_mm, 20e-6, false, err);
+  for (const std::string& p : o.points) points.push_back(ParsePointMm("--point", p));
+  const Built b = Build(o.eye, o.kind, o.volume_index,
+                        ShaftRadius(o.tool, o.shaft_diameter_mm, false), 20e-6, false, err);
   const std::vector<Tissue> labels = b.model->labels();
   Json list = Json::array();
   for (const Eigen::Vector3d& p : points) {

@@ -14,6 +14,7 @@ struct AnatomyBuildCliOptions {
   std::string out;
   double resolution_um = 20.0;
   double shaft_diameter_mm = 0.0;  ///< > 0: find the tool and treat its shadow as such
+  std::string tool;                ///< or the tool's file / name under data/tools
   bool json = false;
 };
 
@@ -24,6 +25,7 @@ struct AnatomyQueryCliOptions {
   int volume_index = 0;
   std::vector<std::string> points;  ///< "x,y,z" in mm, in M
   double shaft_diameter_mm = 0.0;
+  std::string tool;
   bool json = false;
 };
 

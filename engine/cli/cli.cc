@@ -81,8 +81,10 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
       "localize", "Find the tool: tip and axis in M (paper, \"Tooltip Localization\")");
   localize_cmd->add_option("eye", localize.eye, "A volume file or a recorded-eye folder")
       ->required();
-  localize_cmd->add_option("--shaft-diameter", localize.shaft_diameter_mm, "Shaft diameter [mm]")
-      ->required();
+  localize_cmd->add_option("--shaft-diameter", localize.shaft_diameter_mm, "Shaft diameter [mm]");
+  localize_cmd->add_option("--tool", localize.tool,
+                           "A tool file, or a tool's name under data/tools (instead of "
+                           "--shaft-diameter)");
   localize_cmd->add_option("--kind", localize.kind, "anterior or posterior (for a single volume)");
   localize_cmd->add_option("--volume", localize.volume_index,
                            "Which volume of a recorded eye (from 0)");
@@ -117,6 +119,9 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   build_cmd->add_option("--out", anatomy_build.out, "Output folder")->required();
   build_cmd->add_option("--resolution", anatomy_build.resolution_um,
                         "Finest voxel of the occupancy tree [um] (default 20)");
+  build_cmd->add_option(
+      "--tool", anatomy_build.tool,
+      "The tool in the scan (file or name under data/tools): only its shadow is unknown");
   build_cmd->add_option("--shaft-diameter", anatomy_build.shaft_diameter_mm,
                         "Find a tool of this shaft diameter [mm]: only its shadow is unknown");
   build_cmd->add_flag("--json", anatomy_build.json, "Machine-readable output");
@@ -130,6 +135,9 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   query_cmd->add_option("--volume", anatomy_query.volume_index, "Which volume of a recorded eye");
   query_cmd->add_option("--point", anatomy_query.points, "x,y,z in mm, in M (repeatable)")
       ->required();
+  query_cmd->add_option(
+      "--tool", anatomy_query.tool,
+      "The tool in the scan (file or name under data/tools): only its shadow is unknown");
   query_cmd->add_option("--shaft-diameter", anatomy_query.shaft_diameter_mm,
                         "Find a tool of this shaft diameter [mm]: only its shadow is unknown");
   query_cmd->add_flag("--json", anatomy_query.json, "Machine-readable output");

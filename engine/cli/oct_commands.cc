@@ -57,13 +57,13 @@ Json Mm(const Eigen::Vector3d& p) { return Json::array({p.x() * 1e3, p.y() * 1e3
 }  // namespace
 
 int RunLocalize(const LocalizeCliOptions& o, std::ostream& out) {
-  if (!(o.shaft_diameter_mm > 0.0) || !std::isfinite(o.shaft_diameter_mm)) {
-    throw UsageError(
-        fmt::format("--shaft-diameter: {} mm is not a positive diameter", o.shaft_diameter_mm));
-  }
-  const EyeInput in = OpenEyeVolume(o.eye, o.kind.empty() ? "posterior" : o.kind, o.volume_index);
   ToolLocalizationOptions options;
-  options.shaft_radius = 0.5e-3 * o.shaft_diameter_mm;
+  options.shaft_radius = ShaftRadius(o.tool, o.shaft_diameter_mm, true);
+  // The kind does not matter to localization: a bare volume may come without one.
+  const bool bare_volume = std::filesystem::is_regular_file(o.eye) &&
+                           std::filesystem::path(o.eye).filename() != "eye.yaml";
+  const EyeInput in =
+      OpenEyeVolume(o.eye, o.kind.empty() && bare_volume ? "posterior" : o.kind, o.volume_index);
   const ToolLocalization r = LocalizeTool(in.volume, options);
   std::vector<std::filesystem::path> pictures;
   if (!o.png.empty()) pictures = WriteLocalizationPictures(in.volume, r, o.png);

@@ -21,11 +21,12 @@ struct PhantomCliOptions {
 
 /// `sclera oct localize` options.
 struct LocalizeCliOptions {
-  std::string eye;       ///< a volume file or a recorded-eye folder
-  std::string kind;      ///< needed for a single volume only
-  int volume_index = 0;  ///< which volume of a recorded eye
-  double shaft_diameter_mm = 0.0;
-  std::string png;  ///< folder for pictures; empty: none
+  std::string eye;                 ///< a volume file or a recorded-eye folder
+  std::string kind;                ///< needed for a single volume only
+  int volume_index = 0;            ///< which volume of a recorded eye
+  double shaft_diameter_mm = 0.0;  ///< or:
+  std::string tool;                ///< a tool file, or a tool's name under data/tools
+  std::string png;                 ///< folder for pictures; empty: none
   bool json = false;
 };
 

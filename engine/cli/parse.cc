@@ -1,7 +1,10 @@
 #include "engine/cli/parse.h"
 
+#include <cmath>
+
 #include <fmt/format.h>
 
+#include "geometry/anatomy/tool_description.h"
 #include "geometry/io/units.h"
 
 namespace sclera::cli {
@@ -53,6 +56,30 @@ Eigen::Vector3d ParsePointMm(std::string_view option, std::string_view text) {
 
 std::filesystem::path DefaultRobotFile() {
   return std::filesystem::path(SCLERA_DATA_DIR) / "robots" / "iriss2.yaml";
+}
+
+double ShaftRadius(const std::string& tool, double shaft_diameter_mm, bool required) {
+  if (!tool.empty()) {
+    if (shaft_diameter_mm != 0.0) {
+      throw UsageError("--tool and --shaft-diameter: give one of them, not both");
+    }
+    std::filesystem::path file;
+    try {
+      file = ResolveToolFile(tool, SCLERA_DATA_DIR);
+    } catch (const std::invalid_argument& e) {
+      throw UsageError(std::string("--tool: ") + e.what());
+    }
+    // The straight tube that ends at the tip is what the localization fits.
+    return LoadToolDescription(file).shaft_radius;
+  }
+  if (shaft_diameter_mm == 0.0 && !required) return 0.0;
+  if (!(shaft_diameter_mm > 0.0) || !std::isfinite(shaft_diameter_mm)) {
+    throw UsageError(
+        shaft_diameter_mm == 0.0
+            ? std::string("--tool or --shaft-diameter: one of them is needed")
+            : fmt::format("--shaft-diameter: {} mm is not a positive diameter", shaft_diameter_mm));
+  }
+  return 0.5e-3 * shaft_diameter_mm;
 }
 
 }  // namespace sclera::cli

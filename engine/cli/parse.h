@@ -33,6 +33,11 @@ class UsageError : public std::runtime_error {
 /// Parses "x_mm,y_mm,z_mm" into metres.
 [[nodiscard]] Eigen::Vector3d ParsePointMm(std::string_view option, std::string_view text);
 
+/// The shaft radius a tool localization fits [m]: from `--tool` (a tool file, or a name under
+/// data/tools) or `--shaft-diameter` (mm), exactly one of them; neither: 0 when `required` is
+/// false. @throws UsageError for both, neither (when required), a bad diameter or tool.
+[[nodiscard]] double ShaftRadius(const std::string& tool, double shaft_diameter_mm, bool required);
+
 /// The default robot file (the installed `data/robots/iriss2.yaml`).
 [[nodiscard]] std::filesystem::path DefaultRobotFile();
 
