@@ -7,3 +7,8 @@ sclera_test(anatomy_tests
     anatomy/optical_correction_test.cc
     anatomy/surface_field_test.cc
   LIBS sclera::geometry)
+
+# Its own program: it replaces the global allocation functions to count allocations.
+sclera_test(anatomy_alloc_tests
+  SOURCES anatomy/allocation_test.cc
+  LIBS sclera::geometry)

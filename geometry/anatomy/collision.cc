@@ -249,6 +249,18 @@ bool ToolCollisionChecker::IsValid(const RigidTransform& X_MT, Tissue* violated)
   return true;
 }
 
+void ToolCollisionChecker::AreValid(std::span<const RigidTransform> poses,
+                                    std::span<bool> valid) const {
+  if (poses.size() != valid.size()) throw std::invalid_argument("AreValid: sizes differ");
+  for (std::size_t k = 0; k < poses.size(); ++k) valid[k] = IsValid(poses[k]);
+}
+
+void ToolCollisionChecker::MarginDistances(std::span<const RigidTransform> poses,
+                                           std::span<double> distance) const {
+  if (poses.size() != distance.size()) throw std::invalid_argument("MarginDistances: sizes differ");
+  for (std::size_t k = 0; k < poses.size(); ++k) distance[k] = MarginDistance(poses[k]);
+}
+
 void ToolCollisionChecker::Clearance(const RigidTransform& X_MT,
                                      std::array<LabelClearance, kNumTissues>* out) const {
   for (Tissue label : kAllTissues) {

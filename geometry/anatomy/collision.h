@@ -3,6 +3,7 @@
 #include <array>
 #include <memory>
 #include <optional>
+#include <span>
 #include <vector>
 
 #include <Eigen/Core>
@@ -70,12 +71,18 @@ class ToolCollisionChecker {
   [[nodiscard]] bool IsValid(const RigidTransform& X_MT, Tissue* violated = nullptr) const;
   /// min over parts and obstacle labels of (clearance − margin) [m]; < 0 when invalid.
   [[nodiscard]] double MarginDistance(const RigidTransform& X_MT, Tissue* nearest = nullptr) const;
+  /// Batch forms for planners: `valid[k]` / `distance[k]` for `poses[k]` (spans of equal size).
+  /// No allocation.
+  /// @throws std::invalid_argument when the sizes differ.
+  void AreValid(std::span<const RigidTransform> poses, std::span<bool> valid) const;
+  void MarginDistances(std::span<const RigidTransform> poses, std::span<double> distance) const;
   /// Clearance to every label (indexed by Tissue), with the nearest points and gradients.
   void Clearance(const RigidTransform& X_MT, std::array<LabelClearance, kNumTissues>* out) const;
   /// Geometric contact (no margin) between the tool's capsules and the occupied voxels of the
   /// model's tree (AnatomyOptions::occupied, not this checker's obstacles), by FCL. Voxels are
   /// labelled conservatively (a voxel touched by a tissue holds it), so contact may be reported
   /// up to a voxel early. `label` receives the label of a voxel touched. Needs the tree.
+  /// FCL allocates a few small blocks per call (its traversal), unlike the distance queries.
   /// @throws std::logic_error when the model was built without its occupancy tree.
   [[nodiscard]] bool InCollision(const RigidTransform& X_MT, Tissue* label = nullptr) const;
 
