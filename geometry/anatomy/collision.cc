@@ -327,7 +327,7 @@ MotionCheck ToolCollisionChecker::CheckMotion(const CalibratedArm& arm, const Jo
     }
     return worst;
   };
-  double s = 0.0, step = 1.0 / 64.0;
+  double s = 0.0, step = 1.0;
   RigidTransform X = pose(0.0);
   for (int guard = 0; guard < 1000000; ++guard) {
     // A certified lower bound of the clearance left (never the sampled minimum, which may
@@ -347,7 +347,9 @@ MotionCheck ToolCollisionChecker::CheckMotion(const CalibratedArm& arm, const Jo
     // The next pose may move no part farther than the clearance left (25 % kept for the
     // path's curvature between the two poses).
     const double allowed = 0.8 * (d - 0.5 * tolerance);
-    step = std::min(2.0 * step, 1.0 - s);
+    // As far as the clearance allows: from the rest of the motion, halved until it fits
+    // (poses are cheap; clearance evaluations are not).
+    step = 1.0 - s;
     RigidTransform next = pose(s + step);
     while (displacement(X, next) > allowed && step > 1e-9) {
       step *= 0.5;
