@@ -14,6 +14,7 @@
 
 #include <benchmark/benchmark.h>
 
+#include "bench/eyes.h"
 #include "bench/peak_memory.h"
 #include "geometry/anatomy/anatomy_model.h"
 #include "geometry/anatomy/collision.h"
@@ -26,19 +27,7 @@ namespace {
 
 constexpr double kMm = 1e-3;
 
-const Phantom& Eye(EyeKind kind) {
-  const auto make = [](EyeKind k) {
-    PhantomOptions o;
-    o.kind = k;
-    o.seed = 2024;
-    o.size = {512, 128, 1024};
-    o.optics = true;
-    return MakePhantom(o);
-  };
-  static const Phantom posterior = make(EyeKind::kPosterior);
-  static const Phantom anterior = make(EyeKind::kAnterior);
-  return kind == EyeKind::kPosterior ? posterior : anterior;
-}
+const Phantom& Eye(EyeKind kind) { return bench::BenchEye(kind, 2024, true, false); }
 
 AnatomyInput Input(const Phantom& p) {
   AnatomyInput in;

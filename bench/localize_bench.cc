@@ -6,6 +6,8 @@
 
 #include <benchmark/benchmark.h>
 
+#include "bench/eyes.h"
+
 #include "geometry/oct/eye_phantom.h"
 #include "geometry/oct/tool_localization.h"
 
@@ -16,19 +18,7 @@ namespace {
 // a scan whose localization succeeds, so that the whole pipeline is timed.
 constexpr std::uint64_t kSeed = 4;
 
-const Phantom& Scan() {
-  static const Phantom phantom = [] {
-    PhantomOptions o;
-    o.kind = EyeKind::kPosterior;
-    o.seed = kSeed;
-    o.size = {512, 128, 1024};
-    o.depth_fastest = true;
-    o.voxel_type = VoxelType::kUInt8;
-    o.random_tool = true;
-    return MakePhantom(o);
-  }();
-  return phantom;
-}
+const Phantom& Scan() { return bench::BenchEye(EyeKind::kPosterior, kSeed, false, true); }
 
 void BM_LocalizeTool(benchmark::State& state) {
   const Phantom& phantom = Scan();

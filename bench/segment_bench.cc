@@ -14,6 +14,7 @@
 
 #include <benchmark/benchmark.h>
 
+#include "bench/eyes.h"
 #include "bench/peak_memory.h"
 
 #include "geometry/oct/eye_phantom.h"
@@ -22,19 +23,7 @@
 namespace sclera {
 namespace {
 
-const Phantom& Eye(EyeKind kind) {
-  const auto make = [](EyeKind k) {
-    PhantomOptions o;
-    o.kind = k;
-    o.seed = 2024;
-    o.size = {512, 128, 1024};
-    o.random_tool = true;
-    return MakePhantom(o);
-  };
-  static const Phantom posterior = make(EyeKind::kPosterior);
-  static const Phantom anterior = make(EyeKind::kAnterior);
-  return kind == EyeKind::kPosterior ? posterior : anterior;
-}
+const Phantom& Eye(EyeKind kind) { return bench::BenchEye(kind, 2024, false, true); }
 
 using bench::ResetPeak;
 using bench::StatusBytes;
