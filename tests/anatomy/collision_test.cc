@@ -82,6 +82,23 @@ TEST(ToolCollision, ClearanceToAFlatRetinaIsExact) {
   EXPECT_EQ(hit, Tissue::kRetina);
 }
 
+TEST(ToolCollision, ReposedModelMovesBothTheDistancesAndTheTree) {
+  AnatomyOptions options;
+  options.resolution = 20 * kUm;
+  options.occupied = {Tissue::kRetina};
+  AnatomyModel model(FlatScan(EyeKind::kPosterior, {{"ilm", 1.0 * kMm}, {"rpe", 1.25 * kMm}}),
+                     EyeKind::kPosterior, options);
+  const ToolCollisionChecker checker(model, Shaft(0.1 * kMm), std::nullopt, {Tissue::kRetina});
+  const RigidTransform touching = Pose({0, 0, 1.0 * kMm}, {0, 0, 1});
+  EXPECT_TRUE(checker.InCollision(touching));
+  EXPECT_LT(checker.MarginDistance(touching), 0.0);
+  // The eye sinks 0.5 mm (and turns a little about z, which a flat retina does not notice).
+  model.Repose(RigidTransform(RotZ(0.2), Eigen::Vector3d(0, 0, 0.5 * kMm)));
+  EXPECT_FALSE(checker.InCollision(touching));
+  EXPECT_NEAR(checker.MarginDistance(touching), 0.4 * kMm, 0.5 * kUm);
+  EXPECT_TRUE(checker.InCollision(Pose({0, 0, 1.5 * kMm}, {0, 0, 1})));
+}
+
 TEST(ToolCollision, TheShaftMayCrossTheWallOnlyThroughThePort) {
   AnatomyOptions options;
   options.resolution = 20 * kUm;
