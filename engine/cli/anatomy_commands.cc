@@ -29,11 +29,16 @@ struct Built {
   std::optional<Occluder> tool;
 };
 
+// Below 5 µm (half the scanner's axial resolution) a tree would only grow, not sharpen.
+void CheckResolution(double resolution) {
+  if (!(resolution >= 5e-6) || !std::isfinite(resolution) || resolution > 1e-3) {
+    throw UsageError(fmt::format("--resolution: {} um is not in [5, 1000]", resolution * 1e6));
+  }
+}
+
 Built Build(const std::string& path, const std::string& kind_text, int index, double shaft_radius,
             double resolution, bool octree, std::ostream& err) {
-  if (!(resolution > 0.0) || !std::isfinite(resolution) || resolution > 1e-3) {
-    throw UsageError(fmt::format("--resolution: {} um is not in (0, 1000]", resolution * 1e6));
-  }
+  CheckResolution(resolution);
   EyeInput in = OpenEyeVolume(path, kind_text, index);
   Built b;
   b.eye = std::move(in.eye);
@@ -69,13 +74,21 @@ Built Build(const std::string& path, const std::string& kind_text, int index, do
 
 int RunAnatomyBuild(const AnatomyBuildCliOptions& o, std::ostream& out, std::ostream& err) {
   if (o.out.empty()) throw UsageError("--out: an output folder is needed");
+  // Every value is checked before anything is made or written.
+  CheckResolution(o.resolution_um * 1e-6);
+  const double shaft_radius = ShaftRadius(o.tool, o.shaft_diameter_mm, false);
+  // Then the folder, before the work: it must be there or be made.
+  std::error_code made;
+  std::filesystem::create_directories(o.out, made);
+  if (made || !std::filesystem::is_directory(o.out)) {
+    throw UsageError(fmt::format("--out: {}: cannot make this folder{}", o.out,
+                                 made ? " (" + made.message() + ")" : ""));
+  }
   const auto start = std::chrono::steady_clock::now();
   const Built b =
-      Build(o.eye, o.kind, o.volume_index, ShaftRadius(o.tool, o.shaft_diameter_mm, false),
-            o.resolution_um * 1e-6, true, err);
+      Build(o.eye, o.kind, o.volume_index, shaft_radius, o.resolution_um * 1e-6, true, err);
   const double build_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::filesystem::create_directories(o.out);
   const std::filesystem::path dir(o.out);
   std::vector<std::filesystem::path> files = {dir / "anatomy.bt", dir / "anatomy.ot",
                                               dir / "anatomy.ply"};

@@ -254,6 +254,31 @@ void AnatomyModel::BuildPieces() {
     }
   }
 
+  // Where the unknown begins jumps from column to column (a shadow's edge: from the top of the
+  // window to the bottom of the scan within one node). Between two columns nothing was seen
+  // that would say which one holds, so the unknown begins at the shallowest of each node's
+  // neighbours: its distance field and the labels then both cover the whole gap, never
+  // leaving a point that is labelled unknown but said to be outside it.
+  {
+    const std::size_t unknown_piece = n_pieces - 1;
+    const std::vector<float> top = tops[unknown_piece];
+    for (std::int64_t j = 0; j < grid.ny; ++j) {
+      for (std::int64_t i = 0; i < grid.nx; ++i) {
+        const std::int64_t n = grid.Index(i, j);
+        if (std::isnan(top[n])) continue;
+        float shallowest = top[n];
+        for (std::int64_t b = std::max<std::int64_t>(0, j - 1); b <= std::min(grid.ny - 1, j + 1);
+             ++b) {
+          for (std::int64_t a = std::max<std::int64_t>(0, i - 1); a <= std::min(grid.nx - 1, i + 1);
+               ++a) {
+            const float t = top[grid.Index(a, b)];
+            if (!std::isnan(t)) shallowest = std::min(shallowest, t);
+          }
+        }
+        tops[unknown_piece][n] = shallowest;
+      }
+    }
+  }
   const double node_half = 0.5 * std::max(grid.dx, grid.dy);
   for (std::size_t k = 0; k < n_pieces; ++k) {
     Piece piece;

@@ -5,6 +5,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <stdexcept>
 
 #include <fmt/format.h>
@@ -152,8 +153,19 @@ std::vector<float> Rasterize(const ColumnPoints& pts, std::int64_t na, std::int6
 
 }  // namespace
 
-GeometricScan CorrectOptics(const std::vector<LabelledSurface>& surfaces, const Volume& volume,
-                            EyeKind kind, const EyeMediaDescription& media) {
+namespace {
+
+// One straight piece of a column's ray: from image depth `s` (at point `p`, in A) on, along `d`,
+// with path index `n` (geometric length = image length / n).
+struct RayLeg {
+  double s;
+  Eigen::Vector3d p, d;
+  double n;
+};
+
+GeometricScan Trace(const std::vector<LabelledSurface>& surfaces, const Volume& volume,
+                    EyeKind kind, const EyeMediaDescription& media,
+                    std::vector<std::vector<RayLeg>>* legs) {
   const int k_axis = volume.depth_axis();
   const std::array<int, 2> lat = volume.lateral_axes();
   const std::int64_t na = volume.size(lat[0]), nb = volume.size(lat[1]), nd = volume.size(k_axis);
@@ -227,6 +239,12 @@ GeometricScan CorrectOptics(const std::vector<LabelledSurface>& surfaces, const 
   }
   // The straight footprint: where the scan looks.
   {
+    if (legs != nullptr) {
+      legs->assign(columns, {});
+      for (std::int64_t c = 0; c < columns; ++c) {
+        (*legs)[c].push_back({0.0, position[c], direction[c], path_index(index[c])});
+      }
+    }
     const std::vector<float> top = Rasterize(position, na, nb, scan.grid, step_a, step_b);
     scan.in_view.resize(top.size());
     for (std::size_t k = 0; k < top.size(); ++k) scan.in_view[k] = std::isfinite(top[k]);
@@ -287,6 +305,9 @@ GeometricScan CorrectOptics(const std::vector<LabelledSurface>& surfaces, const 
       position[c] = points[c];
       image_depth[c] = std::max(image_depth[c], static_cast<double>(s.depth.values[c]));
       index[c] = below;
+      if (legs != nullptr) {
+        (*legs)[c].push_back({image_depth[c], position[c], direction[c], path_index(index[c])});
+      }
     }
     seen.emplace_back(s.label, std::move(seen_here));
     scan.surfaces.push_back({s.label, Rasterize(points, na, nb, scan.grid, step_a, step_b)});
@@ -299,6 +320,65 @@ GeometricScan CorrectOptics(const std::vector<LabelledSurface>& surfaces, const 
   }
   scan.bottom = Rasterize(points, na, nb, scan.grid, step_a, step_b);
   return scan;
+}
+
+}  // namespace
+
+GeometricScan CorrectOptics(const std::vector<LabelledSurface>& surfaces, const Volume& volume,
+                            EyeKind kind, const EyeMediaDescription& media) {
+  return Trace(surfaces, volume, kind, media, nullptr);
+}
+
+struct ImageToGeometry::Rays {
+  std::vector<std::vector<RayLeg>> legs;  // per column (first lateral axis fastest)
+};
+
+ImageToGeometry::ImageToGeometry(const std::vector<LabelledSurface>& surfaces, const Volume& volume,
+                                 EyeKind kind, const EyeMediaDescription& media)
+    : origin_M_(volume.origin()),
+      index_from_M_(volume.directions().inverse()),
+      sizes_(volume.sizes()),
+      depth_axis_(volume.depth_axis()),
+      lateral_axes_(volume.lateral_axes()),
+      depth_step_(volume.spacing(volume.depth_axis())) {
+  auto rays = std::make_shared<Rays>();
+  X_MA_ = Trace(surfaces, volume, kind, media, &rays->legs).X_MA;
+  rays_ = std::move(rays);
+}
+
+Eigen::Vector3d ImageToGeometry::operator()(const Eigen::Vector3d& p_M_image) const {
+  const std::array<int, 2>& lat = lateral_axes_;
+  const Eigen::Vector3d index = index_from_M_ * (p_M_image - origin_M_);
+  const std::int64_t na = sizes_[lat[0]], nb = sizes_[lat[1]];
+  const double a = std::clamp(index[lat[0]], 0.0, static_cast<double>(na - 1));
+  const double b = std::clamp(index[lat[1]], 0.0, static_cast<double>(nb - 1));
+  const double s = index[depth_axis_] * depth_step_;  // image depth below sample 0
+  const std::int64_t a0 =
+      std::min<std::int64_t>(static_cast<std::int64_t>(a), std::max<std::int64_t>(na - 2, 0));
+  const std::int64_t b0 =
+      std::min<std::int64_t>(static_cast<std::int64_t>(b), std::max<std::int64_t>(nb - 2, 0));
+  const double fa = na > 1 ? a - static_cast<double>(a0) : 0.0;
+  const double fb = nb > 1 ? b - static_cast<double>(b0) : 0.0;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  double weight = 0.0;
+  for (int db = 0; db <= 1; ++db) {
+    for (int da = 0; da <= 1; ++da) {
+      const std::int64_t ia = std::min(a0 + da, na - 1), ib = std::min(b0 + db, nb - 1);
+      const double w = (da ? fa : 1.0 - fa) * (db ? fb : 1.0 - fb);
+      if (w <= 0.0) continue;
+      const std::vector<RayLeg>& legs = rays_->legs[ia + na * ib];
+      const RayLeg* leg = &legs.front();
+      for (const RayLeg& l : legs) {
+        if (l.s <= s) leg = &l;
+      }
+      // The column's point at image depth s, shifted by the lateral offset within the column
+      // neighbourhood (the straight footprint's part of p is the same for all four).
+      sum += w * (leg->p + ((s - leg->s) / leg->n) * leg->d);
+      weight += w;
+    }
+  }
+  const Eigen::Vector3d p_A = sum / weight;
+  return X_MA_ * p_A;
 }
 
 }  // namespace sclera

@@ -1,5 +1,7 @@
 #pragma once
 
+#include <array>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -57,5 +59,30 @@ struct GeometricScan {
 [[nodiscard]] GeometricScan CorrectOptics(const std::vector<LabelledSurface>& surfaces,
                                           const Volume& volume, EyeKind kind,
                                           const EyeMediaDescription& media);
+
+/// The same correction for any point of the image: where a point the volume's header places at
+/// p_M (depth below sample 0 in image units, optical path when the scan records it) lies in
+/// geometry, in M. Each column's ray is traced through the segmented surfaces as CorrectOptics
+/// does; between columns the mapped points are interpolated bilinearly. What the tool
+/// localization of an optical-path scan needs (its tip and axis are found in the image).
+class ImageToGeometry {
+ public:
+  /// @throws as CorrectOptics.
+  ImageToGeometry(const std::vector<LabelledSurface>& surfaces, const Volume& volume, EyeKind kind,
+                  const EyeMediaDescription& media);
+  [[nodiscard]] Eigen::Vector3d operator()(const Eigen::Vector3d& p_M_image) const;
+
+ private:
+  struct Rays;
+  // The volume's grid (its voxels are not needed).
+  Eigen::Vector3d origin_M_;
+  Eigen::Matrix3d index_from_M_;
+  Volume::Sizes sizes_;
+  int depth_axis_;
+  std::array<int, 2> lateral_axes_;
+  double depth_step_;
+  RigidTransform X_MA_;
+  std::shared_ptr<const Rays> rays_;
+};
 
 }  // namespace sclera

@@ -201,6 +201,28 @@ TEST(AnatomyModel, ShadowIsUnknownBelowTheToolOnly) {
   EXPECT_EQ(blind.LabelAt({0, 0, 0.2 * kMm}), Tissue::kUnknown);  // no tool known: all unknown
 }
 
+TEST(AnatomyModel, APointLabelledUnknownIsNeverOutsideTheUnknownAtAShadowsEdge) {
+  // A blind band of columns (|y| < 0.2 mm, no tool known): unknown from the window's top there,
+  // from the bottom of the scan elsewhere. Across the band's edges the label and the distance
+  // field must agree that unknown holds (regression: the field interpolated the jump).
+  const auto blind = [](double, double y) { return std::abs(y) < 0.2 * kMm; };
+  const GeometricScan scan =
+      MakeScan({{"ilm", [&](double x, double y) { return blind(x, y) ? NAN : 0.9 * kMm; }},
+                {"rpe", [&](double x, double y) { return blind(x, y) ? NAN : 1.15 * kMm; }}},
+               kGrid, 2.4 * kMm);
+  const AnatomyModel model(scan, EyeKind::kPosterior, Fast());
+  int unknown = 0;
+  for (double y = 0.1 * kMm; y < 0.35 * kMm; y += 1 * kUm) {
+    for (double z : {0.05 * kMm, 0.3 * kMm, 0.8 * kMm}) {
+      const Eigen::Vector3d p(0.1 * kMm, y, z);
+      if (model.LabelAt(p) != Tissue::kUnknown) continue;
+      ++unknown;
+      ASSERT_LE(model.SignedDistance(Tissue::kUnknown, p).distance, 1e-9) << y << " " << z;
+    }
+  }
+  EXPECT_GT(unknown, 300);
+}
+
 TEST(AnatomyModel, OctreeLabelsMatchTheRegionsAndKeepAThinCapsule) {
   // Anterior: cornea, then a lens whose posterior capsule (12 µm) is thinner than a voxel.
   const auto dome = [](double z0, double R) {

@@ -6,6 +6,8 @@
 #include <gtest/gtest.h>
 
 #include "geometry/oct/eye_phantom.h"
+#include "geometry/oct/segmentation.h"
+#include "geometry/oct/tool_localization.h"
 
 namespace sclera {
 namespace {
@@ -156,6 +158,82 @@ TEST(OpticalCorrection, RejectsSurfacesOffTheGridOrOutOfOrder) {
   s = ImageSurfaces(p);
   s[0].label = "cornea_anterior";
   EXPECT_THROW((void)CorrectOptics(s, p.volume, o.kind, {}), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace sclera
+
+namespace sclera {
+namespace {
+
+TEST(ImageToGeometry, MapsSurfacePointsOntoTheirGeometricTruth) {
+  PhantomOptions o;
+  o.kind = EyeKind::kAnterior;
+  o.seed = 8;
+  o.size = {64, 64, 512};
+  o.field_of_view = {12 * kMm, 12 * kMm, 16 * kMm};
+  o.optics = true;
+  const Phantom p = MakePhantom(o);
+  const ImageToGeometry map(ImageSurfaces(p), p.volume, o.kind, MediaOf(p));
+  const Eigen::Vector3d z_M = p.volume.directions().col(p.volume.depth_axis()).normalized();
+  int checked = 0;
+  for (const SurfaceTruth& s : p.surfaces) {
+    if (s.label != "cornea_posterior" && s.label != "lens_anterior") continue;
+    const LateralField truth(LateralGrid{s.geometric.sizes[0], s.geometric.sizes[1], 0.0, 0.0,
+                                         p.volume.spacing(1), p.volume.spacing(2)},
+                             FillAbsent(LateralGrid{s.geometric.sizes[0], s.geometric.sizes[1], 0.0,
+                                                    0.0, p.volume.spacing(1), p.volume.spacing(2)},
+                                        s.geometric.values));
+    for (std::int64_t j = 8; j < 56; j += 6) {
+      for (std::int64_t i = 8; i < 56; i += 6) {
+        if (!std::isfinite(s.image.at(i, j)) || !std::isfinite(s.geometric.at(i, j))) continue;
+        // Where the image shows the surface in column (i, j) ...
+        const Eigen::Vector3d image =
+            s.image.origin + s.image.directions * Eigen::Vector2d(i, j) + s.image.at(i, j) * z_M;
+        // ... lies, in geometry, on the true surface (wherever refraction moved it laterally),
+        // to within one voxel: the rays bend with the sampled cornea's normals, as in
+        // AnteriorRefractionAtTheCorneaAndTheLensIndex.
+        const Eigen::Vector3d g = map(image) - s.geometric.origin;
+        EXPECT_NEAR(g.z(), truth.Sample(g.x(), g.y()), 20 * kUm) << s.label << " " << i << "," << j;
+        ++checked;
+      }
+    }
+  }
+  EXPECT_GT(checked, 40);
+}
+
+TEST(ImageToGeometry, CorrectsAToolLocalizedInAnOpticalPathScan) {
+  // Posterior scans with depth as optical path: the tool's image is stretched in depth by the
+  // vitreous' index, which tilts its axis by several degrees. Seeds whose tool lies in view.
+  for (std::uint64_t seed : {41u, 46u, 50u}) {
+    PhantomOptions o;
+    o.kind = EyeKind::kPosterior;
+    o.seed = seed;
+    o.size = {256, 64, 512};
+    o.optics = true;
+    o.random_tool = true;
+    const Phantom p = MakePhantom(o);
+    ToolLocalizationOptions lo;
+    lo.shaft_radius = p.tool->shaft_radius;
+    const ToolLocalization r = LocalizeTool(p.volume, lo);
+    ASSERT_EQ(r.status, ToolLocalizationStatus::kOk) << seed << ": " << r.message;
+    SegmentationOptions so;
+    so.kind = o.kind;
+    const ImageToGeometry map(SegmentSurfaces(p.volume, so), p.volume, o.kind, MediaOf(p));
+    const Eigen::Vector3d tip = map(r.p_M_tip);
+    const Eigen::Vector3d axis = (tip - map(r.p_M_tip - 1 * kMm * r.z_M_tool)).normalized();
+    const auto angle = [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+      return std::acos(std::clamp(a.dot(b), -1.0, 1.0));
+    };
+    const double raw_axis = angle(r.z_M_tool, p.tool->axis), fixed_axis = angle(axis, p.tool->axis);
+    const double raw_tip = (r.p_M_tip - p.tool->tip).norm(), fixed_tip = (tip - p.tool->tip).norm();
+    EXPECT_LT(fixed_axis, 1.0 * M_PI / 180.0) << seed;
+    EXPECT_LT(fixed_axis, raw_axis / 3.0) << seed;
+    EXPECT_LT(fixed_tip, raw_tip) << seed;
+    // The cylinder is still fitted in the stretched image (tip 20–80 µm off, against 3 µm in
+    // geometric scans): fitting in geometry is what remains.
+    EXPECT_LT(fixed_tip, 0.1 * kMm) << seed;
+  }
 }
 
 }  // namespace

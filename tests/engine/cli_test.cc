@@ -2,11 +2,17 @@
 // by running the built binary as a user would.
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <iomanip>
+#include <map>
 #include <numbers>
+#include <set>
 #include <sstream>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
@@ -16,6 +22,7 @@
 #include "geometry/oct/eye_phantom.h"
 #include "geometry/oct/nrrd.h"
 #include "geometry/oct/recorded_eye.h"
+#include "geometry/oct/volume_io.h"
 #include "tests/support/test_data.h"
 
 namespace sclera {
@@ -57,6 +64,99 @@ Outcome RunSclera(const std::string& args) {
 
 Eigen::Vector3d Vec(const Json& j) {
   return {j[0].get<double>(), j[1].get<double>(), j[2].get<double>()};
+}
+
+// A recorded eye's truth: each surface's geometric and image height maps, and the unit A-scan
+// direction z_M of its volume. Geometric truth is depth below sample 0's centre along z_M
+// (SurfaceTruth), over the volume's lateral grid, so column (i, j) at depth h lies at
+// p_M = origin + directions·(i, j) + h·z_M.
+struct EyeTruth {
+  Eigen::Vector3d z_M = Eigen::Vector3d::UnitZ();
+  std::map<std::string, HeightMap> geometric, image;
+};
+
+std::filesystem::path EyeDir(const std::string& name) { return test::DataDir() / "eyes" / name; }
+
+EyeTruth LoadEyeTruth(const std::string& name) {
+  const RecordedEye eye = LoadRecordedEye(EyeDir(name));
+  const Volume volume = LoadVolume(eye.volumes.at(0).file);
+  EyeTruth t;
+  t.z_M = volume.directions().col(volume.depth_axis()).normalized();
+  for (const SurfaceTruthFiles& f : eye.volumes[0].surface_truth) {
+    t.geometric[f.label] = ReadHeightMapNrrd(f.geometric);
+    t.image[f.label] = ReadHeightMapNrrd(f.image);
+    EXPECT_LT((t.geometric[f.label].origin - volume.origin()).norm(), 1e-12) << f.label;
+  }
+  return t;
+}
+
+// The point `offset` below (negative: above) surface `label` at column (i, j), in M [m].
+Eigen::Vector3d OnTruth(const EyeTruth& t, const std::string& label, int i, int j, double offset) {
+  const HeightMap& g = t.geometric.at(label);
+  return g.origin + g.directions * Eigen::Vector2d(i, j) + (g.at(i, j) + offset) * t.z_M;
+}
+
+// Unsigned distance from p_M to a truth surface (bilinear between its columns), from samples
+// 1/16 of a column apart within 0.4 mm of p laterally: the nearest point of the surface lies
+// no farther laterally than the distance itself, which is below 0.4 mm for every use here.
+// Sampling error < (step/2)²/(2·distance), well under 1 µm. [m]
+double DistanceToTruth(const EyeTruth& t, const std::string& label, const Eigen::Vector3d& p_M) {
+  const HeightMap& g = t.geometric.at(label);
+  constexpr double kReach = 0.4e-3;
+  constexpr int kUp = 16;
+  const Eigen::Vector2d at = g.directions.colPivHouseholderQr().solve(p_M - g.origin);
+  const auto range = [&](int axis) {
+    const double r = kReach / g.directions.col(axis).norm();
+    const auto lo = static_cast<std::int64_t>(std::floor(at[axis] - r));
+    const auto hi = static_cast<std::int64_t>(std::ceil(at[axis] + r));
+    return std::pair<std::int64_t, std::int64_t>{std::max<std::int64_t>(lo, 0),
+                                                 std::min<std::int64_t>(hi, g.sizes[axis] - 2)};
+  };
+  const auto [i0, i1] = range(0);
+  const auto [j0, j1] = range(1);
+  double best = INFINITY;
+  for (std::int64_t j = j0; j <= j1; ++j) {
+    for (std::int64_t i = i0; i <= i1; ++i) {
+      const double z00 = g.at(i, j), z10 = g.at(i + 1, j), z01 = g.at(i, j + 1),
+                   z11 = g.at(i + 1, j + 1);
+      if (!std::isfinite(z00 + z10 + z01 + z11)) continue;
+      for (int b = 0; b <= kUp; ++b) {
+        for (int a = 0; a <= kUp; ++a) {
+          const double u = static_cast<double>(a) / kUp, v = static_cast<double>(b) / kUp;
+          const double z =
+              (1 - u) * (1 - v) * z00 + u * (1 - v) * z10 + (1 - u) * v * z01 + u * v * z11;
+          const Eigen::Vector3d q =
+              g.origin + g.directions * Eigen::Vector2d(i + u, j + v) + z * t.z_M;
+          best = std::min(best, (q - p_M).squaredNorm());
+        }
+      }
+    }
+  }
+  return std::sqrt(best);
+}
+
+// Whether every surface is seen (finite image truth) at every column within `di` columns and
+// `dj` rows of (i, j): away from the tool's shadow, the field of view's edges and the iris.
+bool SeenAround(const EyeTruth& t, int i, int j, int di, int dj) {
+  for (const auto& [label, image] : t.image) {
+    for (int b = j - dj; b <= j + dj; ++b) {
+      for (int a = i - di; a <= i + di; ++a) {
+        if (a < 0 || b < 0 || a >= image.sizes[0] || b >= image.sizes[1]) return false;
+        if (!std::isfinite(image.at(a, b)) || !std::isfinite(t.geometric.at(label).at(a, b))) {
+          return false;
+        }
+      }
+    }
+  }
+  return true;
+}
+
+// " --point=x,y,z" in mm (the '=' keeps a leading minus from reading as an option).
+std::string PointArg(const Eigen::Vector3d& p_M) {
+  std::ostringstream s;
+  s << std::setprecision(10) << " --point=" << p_M.x() * 1e3 << "," << p_M.y() * 1e3 << ","
+    << p_M.z() * 1e3;
+  return s.str();
 }
 
 TEST(Cli, FkJsonFollowsThePapersThetaOneZeroSlice) {
@@ -277,6 +377,227 @@ TEST(Cli, PhantomRejectsBadOptions) {
     EXPECT_EQ(o.exit_code, 2) << args;
     EXPECT_THAT(o.err, MatchesRegex("sclera: " + pattern + "\n")) << args << "\n" << o.err;
   }
+}
+
+// Points placed from the posterior eye's truth surfaces, in columns the scan sees clearly.
+TEST(Cli, AnatomyQueryLabelsPointsAroundTheTruthRetina) {
+  const EyeTruth truth = LoadEyeTruth("posterior_tool");
+  ASSERT_EQ(truth.geometric.count("ilm"), 1u);
+  ASSERT_EQ(truth.geometric.count("rpe"), 1u);
+  // Candidates spread over the field of view; those near the tool's shadow (image truth NaN)
+  // or an edge are left out. ±12 columns × ±3 rows is ±0.56 mm: every distance checked below
+  // is decided inside that neighbourhood. The ILM must lie ≥ 0.4 mm deep so that 0.3 mm above
+  // it is still inside the depth window.
+  const std::pair<int, int> candidates[] = {{64, 16}, {96, 8}, {32, 24}, {96, 24}, {20, 28}};
+  std::vector<std::pair<int, int>> columns;
+  for (const auto& [i, j] : candidates) {
+    if (SeenAround(truth, i, j, 12, 3) && truth.geometric.at("ilm").at(i, j) >= 0.4e-3) {
+      columns.emplace_back(i, j);
+    }
+  }
+  ASSERT_GE(columns.size(), 3u);
+  std::string args = "anatomy query " + EyeDir("posterior_tool").string() + " --json";
+  std::vector<Eigen::Vector3d> points;
+  for (const auto& [i, j] : columns) {
+    const double retina = truth.geometric.at("rpe").at(i, j) - truth.geometric.at("ilm").at(i, j);
+    ASSERT_GT(retina, 0.1e-3) << i << "," << j;
+    points.push_back(OnTruth(truth, "ilm", i, j, -0.3e-3));       // in the vitreous
+    points.push_back(OnTruth(truth, "ilm", i, j, 0.5 * retina));  // mid-retina
+    // 0.1 mm above sample 0: above the scan's window, which the scan did not see.
+    const HeightMap& g = truth.geometric.at("ilm");
+    points.push_back(g.origin + g.directions * Eigen::Vector2d(i, j) - 0.1e-3 * truth.z_M);
+  }
+  for (const Eigen::Vector3d& p : points) args += PointArg(p);
+  const Outcome o = RunSclera(args);
+  ASSERT_EQ(o.exit_code, 0) << o.err;
+  const Json j = Json::parse(o.out);
+  ASSERT_EQ(j["points"].size(), points.size());
+  // The expected distances come from the truth surfaces themselves, so the ILM's tilt (the
+  // distance along its normal is below the 0.3 mm vertical gap) is accounted for. Tolerance:
+  // the graph search's error on the surfaces (a few 6.5 µm axial samples; up to 5 µm seen here)
+  // and one 20 µm voxel.
+  constexpr double kTolMm = 0.03;
+  const std::set<std::string> posterior_labels = {"unknown", "vitreous", "retina", "choroid"};
+  for (std::size_t k = 0; k < points.size(); ++k) {
+    const Json& q = j["points"][k];
+    const Eigen::Vector3d& p = points[k];
+    const auto [ci, cj] = columns[k / 3];
+    SCOPED_TRACE("column " + std::to_string(ci) + "," + std::to_string(cj) + ":" + PointArg(p));
+    EXPECT_LT((Vec(q["point_mm"]) - p * 1e3).norm(), 1e-6);
+    const Json& sd = q["signed_distance_mm"];
+    for (const auto& item : sd.items()) {
+      EXPECT_EQ(posterior_labels.count(item.key()), 1u) << item.key();  // labels of the model
+    }
+    ASSERT_TRUE(sd.contains("retina") && sd.contains("vitreous")) << sd;
+    const double to_retina = sd["retina"].get<double>();
+    switch (k % 3) {
+      case 0: {
+        const double expected = DistanceToTruth(truth, "ilm", p) * 1e3;
+        EXPECT_GT(expected, 0.25);  // a tilt below 34°
+        EXPECT_LE(expected, 0.3 + 1e-6);
+        EXPECT_EQ(q["label"], "vitreous");
+        EXPECT_NEAR(to_retina, expected, kTolMm);
+        EXPECT_LT(sd["vitreous"].get<double>(), 0.0);
+        break;
+      }
+      case 1: {
+        const double expected =
+            -std::min(DistanceToTruth(truth, "ilm", p), DistanceToTruth(truth, "rpe", p)) * 1e3;
+        EXPECT_EQ(q["label"], "retina");
+        EXPECT_LT(to_retina, 0.0);
+        EXPECT_NEAR(to_retina, expected, kTolMm);
+        break;
+      }
+      default:
+        EXPECT_EQ(q["label"], "unknown");
+        ASSERT_TRUE(sd.contains("unknown")) << sd;
+        EXPECT_LT(sd["unknown"].get<double>(), 0.0);
+        EXPECT_GT(to_retina, 0.0);
+    }
+  }
+  // The one-line answer per point.
+  const Outcome human =
+      RunSclera("anatomy query " + EyeDir("posterior_tool").string() +
+                PointArg(OnTruth(truth, "ilm", columns[0].first, columns[0].second, -0.3e-3)));
+  ASSERT_EQ(human.exit_code, 0) << human.err;
+  EXPECT_THAT(
+      human.out,
+      MatchesRegex("\\(.*\\) mm: vitreous; signed distance \\[mm\\]: .*retina \\+0\\.[23].*\n"));
+}
+
+// The anterior eye was recorded with optical-path depth and refraction at the cornea; its
+// manifest says so, and the model must put the surfaces where the geometric truth has them.
+// Below the cornea the image is stretched by the group indices (at this column the cornea's
+// back appears 0.3 mm and the lens' front 1.1 mm deeper than they are): uncorrected, the point
+// in the anterior chamber would read cornea and the capsule would be 1.2 mm too far.
+TEST(Cli, AnatomyQueryCorrectsTheAnteriorEyesOptics) {
+  const EyeTruth truth = LoadEyeTruth("anterior_tool");
+  const HeightMap& cornea = truth.geometric.at("cornea_anterior");
+  const int i = static_cast<int>(cornea.sizes[0] / 2), j = static_cast<int>(cornea.sizes[1] / 2);
+  for (const char* label : {"cornea_anterior", "cornea_posterior", "lens_anterior"}) {
+    ASSERT_TRUE(std::isfinite(truth.image.at(label).at(i, j))) << label;  // seen: no shadow
+  }
+  // Image depth beyond geometric depth at the lens' front: what an uncorrected model gets wrong.
+  ASSERT_GT(truth.image.at("lens_anterior").at(i, j) - truth.geometric.at("lens_anterior").at(i, j),
+            0.5e-3);
+  const Eigen::Vector3d points[] = {
+      OnTruth(truth, "cornea_anterior", i, j, -0.2e-3),  // air above the cornea
+      OnTruth(truth, "cornea_anterior", i, j, 0.2e-3),   // in the cornea
+      OnTruth(truth, "cornea_posterior", i, j, 0.1e-3),  // in the anterior chamber
+      OnTruth(truth, "lens_anterior", i, j, -0.1e-3),    // just above the lens capsule
+  };
+  std::string args = "anatomy query " + EyeDir("anterior_tool").string() + " --json";
+  for (const Eigen::Vector3d& p : points) args += PointArg(p);
+  const Outcome o = RunSclera(args);
+  ASSERT_EQ(o.exit_code, 0) << o.err;
+  const Json q = Json::parse(o.out)["points"];
+  ASSERT_EQ(q.size(), 4u);
+  // Tolerance: a little more than one axial sample (23 µm of optical path) for the segmented
+  // surfaces after the correction (up to 3 µm seen here).
+  constexpr double kTolMm = 0.03;
+  EXPECT_EQ(q[0]["label"], "air");
+  EXPECT_EQ(q[1]["label"], "cornea");
+  const double in_cornea = -std::min(DistanceToTruth(truth, "cornea_anterior", points[1]),
+                                     DistanceToTruth(truth, "cornea_posterior", points[1]));
+  EXPECT_NEAR(q[1]["signed_distance_mm"]["cornea"].get<double>(), in_cornea * 1e3, kTolMm);
+  EXPECT_EQ(q[2]["label"], "aqueous");
+  EXPECT_NEAR(q[2]["signed_distance_mm"]["cornea"].get<double>(),
+              DistanceToTruth(truth, "cornea_posterior", points[2]) * 1e3, kTolMm);
+  EXPECT_EQ(q[3]["label"], "aqueous");
+  EXPECT_NEAR(q[3]["signed_distance_mm"]["capsule"].get<double>(),
+              DistanceToTruth(truth, "lens_anterior", points[3]) * 1e3, kTolMm);
+}
+
+TEST(Cli, AnatomyQueryRejectsBadPoints) {
+  const std::string eye = "anatomy query " + EyeDir("posterior_tool").string();
+  const std::pair<std::string, std::string> cases[] = {
+      {eye + " --point 1,2", "--point: got 2 values in '1,2'; expected 3 numbers x_mm,y_mm,z_mm"},
+      {eye + " --point 1,2,x", "--point: 'x' is not a finite number; expected 3 numbers.*"},
+      {eye + " --point 1,2,3,4", "--point: got 4 values in '1,2,3,4'; expected 3 numbers.*"},
+      {eye + " --point nan,0,1", "--point: 'nan' is not a finite number.*"},
+      {eye + " --point 0,0,1 --point 0,0", "--point: got 2 values in '0,0'.*"},
+      {eye + " --json", ".*--point is required.*"},
+      {eye + " --point 0,0,1 --tool nosuch", "--tool: tool 'nosuch': no such file.*forceps.*"},
+      {eye + " --point 0,0,1 --tool forceps --shaft-diameter 0.3",
+       "--tool and --shaft-diameter: give one of them, not both"},
+  };
+  for (const auto& [args, pattern] : cases) {
+    const Outcome o = RunSclera(args);
+    EXPECT_EQ(o.exit_code, 2) << args;
+    EXPECT_THAT(o.err, MatchesRegex("sclera: " + pattern + "\n")) << args << "\n" << o.err;
+    EXPECT_TRUE(o.out.empty()) << args;
+  }
+}
+
+TEST(Cli, AnatomyBuildWritesTheModelFiles) {
+  const std::filesystem::path dir = test::TempDir("cli_anatomy") / "model";
+  const Outcome o = RunSclera("anatomy build " + EyeDir("posterior_tool").string() + " --out " +
+                              dir.string() + " --json");
+  ASSERT_EQ(o.exit_code, 0) << o.err;
+  const Json j = Json::parse(o.out);
+  EXPECT_EQ(j["kind"], "posterior");
+  EXPECT_DOUBLE_EQ(j["resolution_um"].get<double>(), 20.0);  // the default
+  const std::vector<std::string> labels = j["labels"].get<std::vector<std::string>>();
+  for (const char* label : {"vitreous", "retina"}) {
+    EXPECT_NE(std::find(labels.begin(), labels.end(), label), labels.end()) << label;
+  }
+  EXPECT_GT(j["leaves"].get<double>(), 0);
+  EXPECT_GT(j["memory_bytes"].get<double>(), 0);
+  EXPECT_GE(j["build_s"].get<double>(), 0);
+  EXPECT_EQ(j["tool_occluder"], false);  // no --shaft-diameter: no tool looked for
+  std::set<std::string> names;
+  for (const Json& f : j["files"]) {
+    const std::filesystem::path file = f.get<std::string>();
+    EXPECT_EQ(file.parent_path(), dir) << file;
+    EXPECT_TRUE(std::filesystem::is_regular_file(file)) << file;
+    EXPECT_GT(std::filesystem::file_size(file), 0u) << file;
+    names.insert(file.filename().string());
+    const std::string head = Slurp(file).substr(0, 8);
+    if (file.extension() == ".png") {
+      EXPECT_EQ(head.substr(1, 3), "PNG") << file;
+    }
+    if (file.extension() == ".ply") {
+      EXPECT_EQ(head.substr(0, 4), "ply\n") << file;
+    }
+  }
+  for (const char* name : {"anatomy.bt", "anatomy.ot", "anatomy.ply", "labels_enface.png"}) {
+    EXPECT_EQ(names.count(name), 1u) << name;
+  }
+  EXPECT_TRUE(std::any_of(names.begin(), names.end(), [](const std::string& n) {
+    return n.starts_with("labels_bscan_") && n.ends_with(".png");
+  }));
+  const std::string ply = Slurp(dir / "anatomy.ply");
+  EXPECT_THAT(ply.substr(0, ply.find("end_header")), HasSubstr("binary_little_endian"));
+  // The one-line summary.
+  const Outcome human = RunSclera("anatomy build " + EyeDir("posterior_tool").string() +
+                                  " --resolution 40 --out " + (dir / "coarse").string());
+  ASSERT_EQ(human.exit_code, 0) << human.err;
+  EXPECT_THAT(human.out, MatchesRegex("posterior anatomy model \\(.*retina.*\\) at 40 um: [0-9]+ "
+                                      "leaves, .* MB, built in .* s; written to .*\n"));
+}
+
+TEST(Cli, AnatomyBuildRejectsBadResolutions) {
+  const std::filesystem::path out = test::TempDir("cli_anatomy_bad") / "model";
+  const std::string build =
+      "anatomy build " + EyeDir("posterior_tool").string() + " --out " + out.string();
+  const std::pair<std::string, std::string> cases[] = {
+      {build + " --resolution 0", "--resolution: 0 um is not in \\[5, 1000\\]"},
+      {build + " --resolution=-1", "--resolution: -1 um is not in \\[5, 1000\\]"},
+      {build + " --resolution 5000", "--resolution: 5000 um is not in \\[5, 1000\\]"},
+      {build + " --resolution nan", "--resolution: nan um is not in \\[5, 1000\\]"},
+      {build + " --resolution 1", "--resolution: 1 um is not in \\[5, 1000\\]"},
+      {"anatomy build " + EyeDir("posterior_tool").string() + " --out /dev/null/x",
+       "--out: /dev/null/x: cannot make this folder.*"},
+      {build + " --shaft-diameter=-1", "--shaft-diameter: -1 mm is not a positive diameter"},
+      {"anatomy build " + EyeDir("posterior_tool").string(), ".*--out is required.*"},
+  };
+  for (const auto& [args, pattern] : cases) {
+    const Outcome o = RunSclera(args);
+    EXPECT_EQ(o.exit_code, 2) << args;
+    EXPECT_THAT(o.err, MatchesRegex("sclera: " + pattern + "\n")) << args << "\n" << o.err;
+    EXPECT_TRUE(o.out.empty()) << args;
+  }
+  EXPECT_FALSE(std::filesystem::exists(out));  // nothing written
 }
 
 }  // namespace
