@@ -59,7 +59,12 @@ Built Build(const std::string& path, const std::string& kind_text, int index, do
     lo.shaft_radius = shaft_radius;
     const ToolLocalization r = LocalizeTool(volume, lo);
     if (r.status == ToolLocalizationStatus::kOk) {
-      b.tool = Occluder{r.p_M_tip, r.z_M_tool, lo.shaft_radius};
+      Eigen::Vector3d tip = r.p_M_tip, axis = r.z_M_tool;
+      if (input.media.depth_is_optical_path || input.media.corneal_refraction) {
+        CorrectToolPose(ImageToGeometry(input.surfaces, volume, input.kind, input.media), &tip,
+                        &axis);
+      }
+      b.tool = Occluder{tip, axis, lo.shaft_radius};
       options.occluders.push_back(*b.tool);
     } else {
       err << "sclera: no tool found (" << ToString(r.status)

@@ -11,6 +11,7 @@
 #include "engine/cli/cli.h"
 #include "engine/cli/eye_input.h"
 #include "engine/cli/parse.h"
+#include "geometry/anatomy/optical_correction.h"
 #include "geometry/oct/eye_phantom.h"
 #include "geometry/oct/recorded_eye.h"
 #include "geometry/oct/segmentation.h"
@@ -64,10 +65,21 @@ int RunLocalize(const LocalizeCliOptions& o, std::ostream& out) {
                            std::filesystem::path(o.eye).filename() != "eye.yaml";
   const EyeInput in =
       OpenEyeVolume(o.eye, o.kind.empty() && bare_volume ? "posterior" : o.kind, o.volume_index);
-  const ToolLocalization r = LocalizeTool(in.volume, options);
+  ToolLocalization r = LocalizeTool(in.volume, options);
   std::vector<std::filesystem::path> pictures;
   if (!o.png.empty()) pictures = WriteLocalizationPictures(in.volume, r, o.png);
   const bool found = r.status == ToolLocalizationStatus::kOk;
+  // A scan whose depth is optical path (or bent at the cornea): the tool was found in the
+  // image; its pose in geometry follows the rays through the segmented media.
+  const bool media = in.eye.media.depth_is_optical_path || in.eye.media.corneal_refraction;
+  if (found && media) {
+    SegmentationOptions seg;
+    seg.kind = in.eye.kind;
+    seg.axial_resolution = in.eye.scanner.axial_resolution;
+    const ImageToGeometry map(SegmentSurfaces(in.volume, seg), in.volume, in.eye.kind,
+                              in.eye.media);
+    CorrectToolPose(map, &r.p_M_tip, &r.z_M_tool);
+  }
   if (o.json) {
     Json j;
     j["status"] = std::string(ToString(r.status));
@@ -77,6 +89,7 @@ int RunLocalize(const LocalizeCliOptions& o, std::ostream& out) {
       j["rms_residual_um"] = r.rms_residual * 1e6;
     }
     j["frame"] = "M";
+    j["media_corrected"] = found && media;
     j["points"] = r.point_count;
     j["message"] = r.message;
     if (!pictures.empty()) {

@@ -381,4 +381,11 @@ Eigen::Vector3d ImageToGeometry::operator()(const Eigen::Vector3d& p_M_image) co
   return X_MA_ * p_A;
 }
 
+void CorrectToolPose(const ImageToGeometry& map, Eigen::Vector3d* p_M_tip,
+                     Eigen::Vector3d* z_M_tool) {
+  const Eigen::Vector3d back = map(*p_M_tip - 1e-3 * *z_M_tool);
+  *p_M_tip = map(*p_M_tip);
+  *z_M_tool = (*p_M_tip - back).normalized();
+}
+
 }  // namespace sclera

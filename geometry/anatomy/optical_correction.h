@@ -85,4 +85,9 @@ class ImageToGeometry {
   std::shared_ptr<const Rays> rays_;
 };
 
+/// A tool's tip and axis (shaft → tip, unit) found in the image, in geometry: the tip mapped,
+/// the axis from a point 1 mm back along it mapped too. In place.
+void CorrectToolPose(const ImageToGeometry& map, Eigen::Vector3d* p_M_tip,
+                     Eigen::Vector3d* z_M_tool);
+
 }  // namespace sclera

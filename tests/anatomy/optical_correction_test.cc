@@ -220,8 +220,8 @@ TEST(ImageToGeometry, CorrectsAToolLocalizedInAnOpticalPathScan) {
     SegmentationOptions so;
     so.kind = o.kind;
     const ImageToGeometry map(SegmentSurfaces(p.volume, so), p.volume, o.kind, MediaOf(p));
-    const Eigen::Vector3d tip = map(r.p_M_tip);
-    const Eigen::Vector3d axis = (tip - map(r.p_M_tip - 1 * kMm * r.z_M_tool)).normalized();
+    Eigen::Vector3d tip = r.p_M_tip, axis = r.z_M_tool;
+    CorrectToolPose(map, &tip, &axis);
     const auto angle = [](const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
       return std::acos(std::clamp(a.dot(b), -1.0, 1.0));
     };

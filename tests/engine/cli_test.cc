@@ -357,6 +357,32 @@ TEST(Cli, OctLocalizeReportsAVolumeWithoutATool) {
   EXPECT_THAT(bad.err, HasSubstr("--shaft-diameter: -1 mm is not a positive diameter"));
 }
 
+TEST(Cli, OctLocalizeOfAnOpticalPathScanReportsTheToolInGeometry) {
+  // A posterior scan with depth as optical path, seed 41 (its tool lies in view), found by its
+  // tool file's name too: the pose is corrected through the segmented media.
+  const std::filesystem::path dir = test::TempDir("cli_localize_optics");
+  ASSERT_EQ(RunSclera("phantom --kind posterior --seed 41 --size 256x64x512 --optics --tool random "
+                      "--out " +
+                      (dir / "eye").string())
+                .exit_code,
+            0);
+  const RecordedEye eye = LoadRecordedEye(dir / "eye");
+  ASSERT_TRUE(eye.volumes[0].tool_truth.has_value());
+  const PhantomTool& truth = *eye.volumes[0].tool_truth;
+  const Outcome o = RunSclera("oct localize " + (dir / "eye").string() + " --shaft-diameter " +
+                              std::to_string(2e3 * truth.shaft_radius) + " --json");
+  ASSERT_EQ(o.exit_code, 0) << o.err;
+  const Json j = Json::parse(o.out);
+  EXPECT_EQ(j["media_corrected"], true);
+  const Eigen::Vector3d tip(j["tip_mm"][0].get<double>(), j["tip_mm"][1].get<double>(),
+                            j["tip_mm"][2].get<double>());
+  const Eigen::Vector3d axis(j["axis"][0].get<double>(), j["axis"][1].get<double>(),
+                             j["axis"][2].get<double>());
+  // Uncorrected, the vitreous' index tilts the axis by ≈ 7° and moves the tip ≈ 0.16 mm.
+  EXPECT_LT(std::acos(std::clamp(axis.dot(truth.axis), -1.0, 1.0)) * 180.0 / M_PI, 1.0);
+  EXPECT_LT((tip * 1e-3 - truth.tip).norm(), 0.1e-3);
+}
+
 TEST(Cli, PhantomRejectsBadOptions) {
   const std::string out = " --out " + (test::TempDir("cli_phantom_bad") / "eye").string();
   const std::pair<std::string, std::string> cases[] = {
