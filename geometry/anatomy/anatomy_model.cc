@@ -412,7 +412,7 @@ LabelDistance AnatomyModel::SignedDistance(Tissue label, const Eigen::Vector3d& 
     }
   }
   // Gradients are directions: rotate from A to M.
-  out.gradient_M = (X_M_scan_.rotation() * scan_.X_MA.rotation()) * out.gradient_M;
+  out.gradient_M = X_AM_.rotation().transpose() * out.gradient_M;
   return out;
 }
 
@@ -442,7 +442,7 @@ double AnatomyModel::MarginDistance(const Eigen::Vector3d& p_M, TissueSet labels
   }
   if (nearest != nullptr) *nearest = best_label;
   if (gradient_M != nullptr) {
-    *gradient_M = (X_M_scan_.rotation() * scan_.X_MA.rotation()) * best_g;
+    *gradient_M = X_AM_.rotation().transpose() * best_g;
   }
   return best;
 }

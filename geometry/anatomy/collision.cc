@@ -110,12 +110,8 @@ double ToolCollisionChecker::Value(const SegmentSearch& s, double arc, TissueSet
                                    Eigen::Vector3d* gradient) const {
   const Eigen::Vector3d p = s.a + arc * s.dir;
   if (with_margin) return model_.MarginDistance(p, labels, label, gradient) - s.radius;
-  Tissue only = Tissue::kUnknown;
-  for (Tissue x : kAllTissues) {
-    if (labels.contains(x)) only = x;
-  }
-  const LabelDistance d = model_.SignedDistance(only, p);
-  if (label != nullptr) *label = only;
+  const LabelDistance d = model_.SignedDistance(s.only, p);
+  if (label != nullptr) *label = s.only;
   if (gradient != nullptr) *gradient = d.gradient_M;
   return d.distance - s.radius;
 }
@@ -130,6 +126,11 @@ ToolCollisionChecker::SegmentSearch ToolCollisionChecker::Coarse(const Eigen::Ve
   s.length = (b - a).norm();
   s.dir = s.length > 0.0 ? Eigen::Vector3d((b - a) / s.length) : Eigen::Vector3d::Zero();
   s.radius = radius;
+  if (!with_margin) {
+    for (Tissue x : kAllTissues) {
+      if (labels.contains(x)) s.only = x;
+    }
+  }
   // The distance is 1-Lipschitz along the segment: from a sample of value v, nothing within
   // arc length h can be below v − h. For validity (a finite `stop`) that is sphere tracing:
   // steps of v − stop. For the minimum, steps of (v − best) + max(|v| / 4, 1 µm): long where the

@@ -114,6 +114,7 @@ class ToolCollisionChecker {
     double bracket = 0.0;  // the step around it within which the true minimum may lie
     double lower_bound = std::numeric_limits<double>::infinity();  // certified: ≤ the minimum
     Tissue label = Tissue::kUnknown;
+    Tissue only = Tissue::kUnknown;  // the label, when a single one's plain distance is sought
   };
   double Value(const SegmentSearch& s, double arc, TissueSet labels, bool with_margin,
                Tissue* label, Eigen::Vector3d* gradient) const;
