@@ -1,0 +1,280 @@
+#include "geometry/calibration/calibrate.h"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <stdexcept>
+
+#include <fmt/format.h>
+#include <Eigen/QR>
+#include <Eigen/SVD>
+#include <unsupported/Eigen/LevenbergMarquardt>
+
+namespace sclera {
+
+std::string_view ToString(CalibrationMode mode) {
+  switch (mode) {
+    case CalibrationMode::kCt:
+      return "ct";
+    case CalibrationMode::kCtFk:
+      return "ct+fk";
+    case CalibrationMode::kTool:
+      return "tool";
+  }
+  return "ct+fk";
+}
+
+CalibrationMode CalibrationModeFromString(std::string_view text) {
+  if (text == "ct") return CalibrationMode::kCt;
+  if (text == "ct+fk") return CalibrationMode::kCtFk;
+  if (text == "tool") return CalibrationMode::kTool;
+  throw std::invalid_argument(
+      fmt::format("'{}' is not a calibration mode (ct, ct+fk, tool)", text));
+}
+
+std::string CalibrationParameterName(int i) {
+  static const char* kCt[6] = {"p_mb_x", "p_mb_y", "p_mb_z", "r_mb_z", "r_mb_y", "r_mb_x"};
+  if (i < DhParameters::kSize) return DhParameters::Name(i);
+  return kCt[i - DhParameters::kSize];
+}
+
+namespace {
+
+using Gamma = Eigen::Matrix<double, kNumCalibrationParameters, 1>;
+
+Gamma GammaOf(const Calibration& c) {
+  Gamma g;
+  g.head<DhParameters::kSize>() = c.eta.eta;
+  g.tail<6>() = CtFromTransform(c.X_MB);
+  return g;
+}
+
+Calibration WithGamma(Calibration c, const Gamma& g) {
+  c.eta.eta = g.head<DhParameters::kSize>();
+  c.X_MB = TransformFromCt(g.tail<6>());
+  return c;
+}
+
+std::vector<int> ModeParameters(CalibrationMode mode) {
+  std::vector<int> out;
+  const int first = mode == CalibrationMode::kCt     ? DhParameters::kSize
+                    : mode == CalibrationMode::kTool ? DhParameters::kLinkStart[3]
+                                                     : 0;
+  const int last = mode == CalibrationMode::kTool ? DhParameters::kSize : kNumCalibrationParameters;
+  for (int i = first; i < last; ++i) out.push_back(i);
+  return out;
+}
+
+// The residual functor for Eigen's LM over the free parameters.
+struct Residuals : Eigen::DenseFunctor<double> {
+  const RobotDescription& robot;
+  const Calibration& start;
+  const std::vector<const PoseMeasurement*>& poses;
+  const std::vector<int>& free;
+  double w;
+  Gamma base;
+  mutable int evaluations = 0;
+
+  Residuals(const RobotDescription& r, const Calibration& s,
+            const std::vector<const PoseMeasurement*>& p, const std::vector<int>& f, double weight)
+      : Eigen::DenseFunctor<double>(static_cast<int>(f.size()), static_cast<int>(6 * p.size())),
+        robot(r),
+        start(s),
+        poses(p),
+        free(f),
+        w(weight),
+        base(GammaOf(s)) {}
+
+  [[nodiscard]] Gamma Full(const Eigen::VectorXd& x) const {
+    Gamma g = base;
+    for (std::size_t k = 0; k < free.size(); ++k) g[free[k]] = x[static_cast<Eigen::Index>(k)];
+    return g;
+  }
+  int operator()(const Eigen::VectorXd& x, Eigen::VectorXd& f) const {
+    ++evaluations;
+    const CalibratedArm arm(robot, WithGamma(start, Full(x)));
+    for (std::size_t k = 0; k < poses.size(); ++k) {
+      const RigidTransform X = arm.ToolPoseInM(poses[k]->q, poses[k]->stage);
+      f.segment<3>(6 * static_cast<Eigen::Index>(k)) = X.translation() - poses[k]->p_M_tip;
+      f.segment<3>(6 * static_cast<Eigen::Index>(k) + 3) =
+          w * (X.rotation().col(2) - poses[k]->z_M_tool);
+    }
+    return 0;
+  }
+  int df(const Eigen::VectorXd& x, Eigen::MatrixXd& J) const {
+    const CalibratedArm arm(robot, WithGamma(start, Full(x)));
+    for (std::size_t k = 0; k < poses.size(); ++k) {
+      const CalibrationJacobian Jk = arm.ParameterJacobian(poses[k]->q, poses[k]->stage);
+      for (std::size_t c = 0; c < free.size(); ++c) {
+        J.block<3, 1>(6 * static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(c)) =
+            Jk.block<3, 1>(0, free[c]);
+        J.block<3, 1>(6 * static_cast<Eigen::Index>(k) + 3, static_cast<Eigen::Index>(c)) =
+            w * Jk.block<3, 1>(3, free[c]);
+      }
+    }
+    return 0;
+  }
+};
+
+}  // namespace
+
+ErrorStatistics EvaluateCalibration(const CalibratedArm& arm,
+                                    const std::vector<PoseMeasurement>& measurements,
+                                    bool validation_set) {
+  std::vector<double> dp, da;
+  for (const PoseMeasurement& m : measurements) {
+    if (m.validation != validation_set) continue;
+    const RigidTransform X = arm.ToolPoseInM(m.q, m.stage);
+    dp.push_back((X.translation() - m.p_M_tip).norm());
+    da.push_back(std::acos(std::clamp(X.rotation().col(2).dot(m.z_M_tool), -1.0, 1.0)));
+  }
+  ErrorStatistics s;
+  s.poses = static_cast<int>(dp.size());
+  if (dp.empty()) return s;
+  const auto stats = [](const std::vector<double>& e, double* rms, double* max, double* std_dev) {
+    double sum = 0.0, sum2 = 0.0;
+    *max = 0.0;
+    for (double x : e) {
+      sum += x;
+      sum2 += x * x;
+      *max = std::max(*max, x);
+    }
+    const double n = static_cast<double>(e.size());
+    *rms = std::sqrt(sum2 / n);
+    const double mean = sum / n;
+    *std_dev = std::sqrt(std::max(0.0, sum2 / n - mean * mean));
+  };
+  stats(dp, &s.position_rms, &s.position_max, &s.position_std);
+  stats(da, &s.orientation_rms, &s.orientation_max, &s.orientation_std);
+  return s;
+}
+
+CalibrationReport Calibrate(const RobotDescription& robot, const Calibration& start,
+                            const std::vector<PoseMeasurement>& measurements,
+                            const CalibrationOptions& options) {
+  std::vector<const PoseMeasurement*> poses;
+  for (const PoseMeasurement& m : measurements) {
+    if (!m.validation) poses.push_back(&m);
+  }
+  constexpr std::size_t kToolMinimum = 5;
+  if (options.mode == CalibrationMode::kTool && poses.size() < kToolMinimum) {
+    throw std::invalid_argument(
+        fmt::format("tool calibration needs at least {} calibration poses; {} given", kToolMinimum,
+                    poses.size()));
+  }
+  if (poses.empty()) throw std::invalid_argument("calibration: no poses in the calibration set");
+  const std::vector<int> mode_parameters = ModeParameters(options.mode);
+
+  CalibrationReport report;
+  const CalibratedArm start_arm(robot, start);
+  report.nominal_calibration_set = EvaluateCalibration(start_arm, measurements, false);
+  report.nominal_validation_set = EvaluateCalibration(start_arm, measurements, true);
+
+  // Observability at the start: the column-scaled Jacobian, factored with column pivoting.
+  Residuals all(robot, start, poses, mode_parameters, options.axis_weight);
+  Eigen::VectorXd x0(mode_parameters.size());
+  for (std::size_t k = 0; k < mode_parameters.size(); ++k)
+    x0[static_cast<Eigen::Index>(k)] = all.base[mode_parameters[k]];
+  Eigen::MatrixXd J(6 * poses.size(), mode_parameters.size());
+  all.df(x0, J);
+  Eigen::VectorXd scale = J.colwise().norm().transpose();
+  for (Eigen::Index c = 0; c < scale.size(); ++c) {
+    if (scale[c] > 0.0) J.col(c) /= scale[c];
+  }
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(J);
+  for (Eigen::Index k = 0; k < svd.singularValues().size(); ++k) {
+    report.singular_values.push_back(svd.singularValues()[k]);
+  }
+  Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(J);
+  qr.setThreshold(options.rank_tolerance);
+  const Eigen::Index rank = qr.rank();
+  std::vector<int> free;
+  std::vector<bool> is_free(mode_parameters.size(), false);
+  for (Eigen::Index k = 0; k < rank; ++k) is_free[qr.colsPermutation().indices()[k]] = true;
+  for (std::size_t k = 0; k < mode_parameters.size(); ++k) {
+    if (is_free[k] && scale[static_cast<Eigen::Index>(k)] > 0.0) {
+      free.push_back(mode_parameters[k]);
+      report.estimated_parameters.push_back(CalibrationParameterName(mode_parameters[k]));
+    } else {
+      report.fixed_parameters.push_back(CalibrationParameterName(mode_parameters[k]));
+    }
+  }
+
+  Residuals residuals(robot, start, poses, free, options.axis_weight);
+  Eigen::VectorXd x(free.size());
+  for (std::size_t k = 0; k < free.size(); ++k)
+    x[static_cast<Eigen::Index>(k)] = residuals.base[free[k]];
+  Eigen::LevenbergMarquardt<Residuals> lm(residuals);
+  lm.setMaxfev(options.max_evaluations);
+  lm.setXtol(1e-12);
+  lm.setFtol(1e-14);
+  lm.minimize(x);
+  report.evaluations = residuals.evaluations;
+  report.calibration = WithGamma(start, residuals.Full(x));
+  report.calibration.mode = std::string(ToString(options.mode));
+  const CalibratedArm arm(robot, report.calibration);
+  report.calibration_set = EvaluateCalibration(arm, measurements, false);
+  report.validation_set = EvaluateCalibration(arm, measurements, true);
+  return report;
+}
+
+Simulation SimulateMeasurements(const RobotDescription& robot, const Calibration& nominal,
+                                const SimulationOptions& o) {
+  std::mt19937_64 rng(o.seed);
+  std::normal_distribution<double> n(0.0, 1.0);
+  Simulation sim;
+  sim.truth = nominal;
+  DhParameters::Vector& eta = sim.truth.eta.eta;
+  const AssemblyErrors& e = o.errors;
+  for (int link = 0; link < 4; ++link) {
+    const int s = DhParameters::kLinkStart[link];
+    eta[s + 0] += (link == 3 ? e.tool_offset : e.link_offset) * n(rng);  // d
+    eta[s + 1] += e.joint_offset * n(rng);                               // θ offset
+    if (link < 3) {
+      eta[s + 2] += e.link_offset * n(rng);        // a
+      eta[s + 3] += e.axis_misalignment * n(rng);  // α
+    } else {
+      eta[s + 2] += e.tool_offset * n(rng);        // b4
+      eta[s + 3] += e.axis_misalignment * n(rng);  // β4
+      eta[s + 4] += e.tool_offset * n(rng);        // a4
+      eta[s + 5] += e.axis_misalignment * n(rng);  // α4
+    }
+  }
+  eta[DhParameters::kLinkStart[2]] += e.insertion_offset * n(rng);  // d3's zero
+  CtParameters t = CtFromTransform(nominal.X_MB);
+  for (int k = 0; k < 3; ++k) t[k] += e.ct_position * n(rng);
+  for (int k = 3; k < 6; ++k) t[k] += e.ct_angle * n(rng);
+  sim.truth.X_MB = TransformFromCt(t);
+  sim.truth.mode = "simulated truth";
+
+  const CalibratedArm arm(robot, sim.truth);
+  const JointLimits& limits = arm.limits();
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const double min_theta2 = 5.0 * M_PI / 180.0;
+  const int total = o.calibration_poses + o.validation_poses;
+  for (int k = 0; k < total; ++k) {
+    PoseMeasurement m;
+    m.pose_id = fmt::format("p{:03d}", k);
+    m.validation = k >= o.calibration_poses;
+    double theta2 = 0.0;
+    do {
+      theta2 = limits.lower[kTheta2] + u(rng) * (limits.upper[kTheta2] - limits.lower[kTheta2]);
+    } while (std::abs(theta2) < min_theta2);
+    m.q = JointVector(
+        limits.lower[kTheta1] + u(rng) * (limits.upper[kTheta1] - limits.lower[kTheta1]), theta2,
+        o.d3_min + u(rng) * (o.d3_max - o.d3_min), -M_PI + u(rng) * 2.0 * M_PI);
+    m.stage = arm.stage_home();
+    const RigidTransform X = arm.ToolPoseInM(m.q, m.stage);
+    const double sigma_p = o.noise_position / std::sqrt(3.0);
+    m.p_M_tip = X.translation() + sigma_p * Eigen::Vector3d(n(rng), n(rng), n(rng));
+    // A tilt of RMS noise_axis: two perpendicular components of σ = noise_axis / √2.
+    const Eigen::Vector3d z = X.rotation().col(2);
+    const Eigen::Vector3d e1 = z.unitOrthogonal(), e2 = z.cross(e1);
+    const double sigma_a = o.noise_axis / std::sqrt(2.0);
+    m.z_M_tool = (z + sigma_a * n(rng) * e1 + sigma_a * n(rng) * e2).normalized();
+    sim.measurements.push_back(m);
+  }
+  return sim;
+}
+
+}  // namespace sclera

@@ -1,0 +1,105 @@
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "geometry/calibration/measurements.h"
+#include "geometry/kinematics/calibrated_arm.h"
+#include "geometry/robot/robot_description.h"
+
+namespace sclera {
+
+/// What a calibration estimates: the CT parameters t_mb only, the CT and the FK parameters η
+/// together (the paper's CT+FK), or only the tool link (joint 4's six parameters) after a
+/// tool exchange.
+enum class CalibrationMode { kCt, kCtFk, kTool };
+[[nodiscard]] std::string_view ToString(CalibrationMode mode);
+/// @throws std::invalid_argument for anything but "ct", "ct+fk", "tool".
+[[nodiscard]] CalibrationMode CalibrationModeFromString(std::string_view text);
+
+/// Name of calibration parameter i of γ = [η; t_mb] ("d1", …, "alpha4", "p_mb_x", "p_mb_y",
+/// "p_mb_z", "r_mb_z", "r_mb_y", "r_mb_x").
+[[nodiscard]] std::string CalibrationParameterName(int i);
+
+struct CalibrationOptions {
+  CalibrationMode mode = CalibrationMode::kCtFk;
+  /// Weight of the axis residual (a unit-vector difference) against the position residual:
+  /// the paper's error vector [Δp; w·Δz] [m].
+  double axis_weight = 10e-3;
+  /// A parameter direction is unobservable when its singular value of the column-scaled
+  /// Jacobian is below this fraction of the largest.
+  double rank_tolerance = 1e-6;
+  int max_evaluations = 400;
+};
+
+/// Position and orientation errors of a model against measurements: RMS, max and standard
+/// deviation of |Δp| [m] and of the angle between the axes [rad].
+struct ErrorStatistics {
+  int poses = 0;
+  double position_rms = 0.0, position_max = 0.0, position_std = 0.0;
+  double orientation_rms = 0.0, orientation_max = 0.0, orientation_std = 0.0;
+};
+
+/// The errors of `arm` on the measurements of one set.
+[[nodiscard]] ErrorStatistics EvaluateCalibration(const CalibratedArm& arm,
+                                                  const std::vector<PoseMeasurement>& measurements,
+                                                  bool validation_set);
+
+/// What Calibrate found, as the paper's tables report it.
+struct CalibrationReport {
+  Calibration calibration;
+  ErrorStatistics calibration_set, validation_set;                  ///< after
+  ErrorStatistics nominal_calibration_set, nominal_validation_set;  ///< before (the start)
+  std::vector<std::string> estimated_parameters;
+  std::vector<std::string> fixed_parameters;  ///< unobservable here: kept at the start value
+  std::vector<double> singular_values;        ///< of the column-scaled Jacobian, descending
+  int evaluations = 0;
+};
+
+/// Levenberg–Marquardt (Eigen's, on the analytic parameter Jacobian) on the mode's parameters
+/// of `start`, minimizing the paper's error vector over the calibration set. Observability
+/// first: the Jacobian at the start, each column scaled to unit norm, is factored with column
+/// pivoting; parameters beyond its numerical rank are fixed at their start value and reported.
+/// @throws std::invalid_argument when the calibration set is empty, or (mode tool) has fewer
+///         than 5 poses (the message says how many are needed).
+[[nodiscard]] CalibrationReport Calibrate(const RobotDescription& robot, const Calibration& start,
+                                          const std::vector<PoseMeasurement>& measurements,
+                                          const CalibrationOptions& options);
+
+/// Assembly errors of a robot as standard deviations (SI): what SimulateMeasurements draws.
+struct AssemblyErrors {
+  double joint_offset = 0.5 * M_PI / 180.0;       ///< θ1, θ2, θ4 offsets and d3's zero [rad]
+  double insertion_offset = 0.2e-3;               ///< d3's zero [m]
+  double axis_misalignment = 0.3 * M_PI / 180.0;  ///< α, β of the links [rad]
+  double link_offset = 0.2e-3;                    ///< d, a, b of the links [m]
+  double tool_offset = 0.3e-3;                    ///< link 4's a4, b4, d4 [m]
+  double ct_position = 1e-3;                      ///< [m]
+  double ct_angle = 1.0 * M_PI / 180.0;           ///< [rad]
+};
+
+struct SimulationOptions {
+  int calibration_poses = 30;
+  int validation_poses = 30;
+  double noise_position = 15e-6;  ///< RMS magnitude of the OCT tip noise (paper: 15 µm) [m]
+  double noise_axis = 0.035 * M_PI / 180.0;  ///< RMS tilt of the measured axis [rad]
+  AssemblyErrors errors;
+  /// Insertion depth range of the poses (the tip must be where the OCT sees it) [m].
+  double d3_min = 2e-3, d3_max = 8e-3;
+  std::uint64_t seed = 1;
+};
+
+/// A "true" robot (`nominal` with seeded assembly errors) and what OCT would measure of it at
+/// seeded poses spread over the joint limits (|θ2| ≥ 5°, away from the singularity), with
+/// Gaussian tip noise and an axis tilted by Gaussian noise. Deterministic per seed.
+struct Simulation {
+  Calibration truth;
+  std::vector<PoseMeasurement> measurements;
+};
+[[nodiscard]] Simulation SimulateMeasurements(const RobotDescription& robot,
+                                              const Calibration& nominal,
+                                              const SimulationOptions& options);
+
+}  // namespace sclera
