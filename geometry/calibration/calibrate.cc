@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include <fmt/format.h>
+#include <Eigen/Geometry>
 #include <Eigen/QR>
 #include <Eigen/SVD>
 #include <unsupported/Eigen/LevenbergMarquardt>
@@ -165,13 +166,33 @@ CalibrationReport Calibrate(const RobotDescription& robot, const Calibration& st
   if (poses.empty()) throw std::invalid_argument("calibration: no poses in the calibration set");
   const std::vector<int> mode_parameters = ModeParameters(options.mode);
 
+  // A CT estimate to start from (unless only the tool is re-estimated): the rigid transform
+  // that best maps the model's tips in B onto the measured tips in M (Umeyama, no scale), so
+  // that the minimization starts near the truth whatever X_MB the start holds.
+  Calibration initial = start;
+  if (options.mode != CalibrationMode::kTool && poses.size() >= 3) {
+    const CalibratedArm in_b(robot, [&] {
+      Calibration c = start;
+      c.X_MB = RigidTransform();
+      return c;
+    }());
+    Eigen::Matrix3Xd b(3, poses.size()), m(3, poses.size());
+    for (std::size_t k = 0; k < poses.size(); ++k) {
+      b.col(static_cast<Eigen::Index>(k)) =
+          in_b.ToolPoseInM(poses[k]->q, poses[k]->stage).translation();
+      m.col(static_cast<Eigen::Index>(k)) = poses[k]->p_M_tip;
+    }
+    const Eigen::Matrix4d T = Eigen::umeyama(b, m, false);
+    initial.X_MB = RigidTransform(T.topLeftCorner<3, 3>(), T.topRightCorner<3, 1>());
+  }
+
   CalibrationReport report;
   const CalibratedArm start_arm(robot, start);
   report.nominal_calibration_set = EvaluateCalibration(start_arm, measurements, false);
   report.nominal_validation_set = EvaluateCalibration(start_arm, measurements, true);
 
   // Observability at the start: the column-scaled Jacobian, factored with column pivoting.
-  Residuals all(robot, start, poses, mode_parameters, options.axis_weight);
+  Residuals all(robot, initial, poses, mode_parameters, options.axis_weight);
   Eigen::VectorXd x0(mode_parameters.size());
   for (std::size_t k = 0; k < mode_parameters.size(); ++k)
     x0[static_cast<Eigen::Index>(k)] = all.base[mode_parameters[k]];
@@ -200,7 +221,7 @@ CalibrationReport Calibrate(const RobotDescription& robot, const Calibration& st
     }
   }
 
-  Residuals residuals(robot, start, poses, free, options.axis_weight);
+  Residuals residuals(robot, initial, poses, free, options.axis_weight);
   Eigen::VectorXd x(free.size());
   for (std::size_t k = 0; k < free.size(); ++k)
     x[static_cast<Eigen::Index>(k)] = residuals.base[free[k]];
@@ -210,7 +231,7 @@ CalibrationReport Calibrate(const RobotDescription& robot, const Calibration& st
   lm.setFtol(1e-14);
   lm.minimize(x);
   report.evaluations = residuals.evaluations;
-  report.calibration = WithGamma(start, residuals.Full(x));
+  report.calibration = WithGamma(initial, residuals.Full(x));
   report.calibration.mode = std::string(ToString(options.mode));
   const CalibratedArm arm(robot, report.calibration);
   report.calibration_set = EvaluateCalibration(arm, measurements, false);

@@ -60,9 +60,11 @@ struct CalibrationReport {
 };
 
 /// Levenberg–Marquardt (Eigen's, on the analytic parameter Jacobian) on the mode's parameters
-/// of `start`, minimizing the paper's error vector over the calibration set. Observability
-/// first: the Jacobian at the start, each column scaled to unit norm, is factored with column
-/// pivoting; parameters beyond its numerical rank are fixed at their start value and reported.
+/// of `start` (for ct and ct+fk, its X_MB first replaced by the rigid fit of the model's tips
+/// to the measured ones, so no CT guess is needed), minimizing the paper's error vector over the
+/// calibration set. Observability first: the Jacobian at the start, each column scaled to unit
+/// norm, is factored with column pivoting; parameters beyond its numerical rank are fixed at their
+/// start value and reported.
 /// @throws std::invalid_argument when the calibration set is empty, or (mode tool) has fewer
 ///         than 5 poses (the message says how many are needed).
 [[nodiscard]] CalibrationReport Calibrate(const RobotDescription& robot, const Calibration& start,

@@ -66,6 +66,16 @@ TEST_F(CalibrateTest, NoiselessMeasurementsAreFitExactly) {
   }
 }
 
+TEST_F(CalibrateTest, NeedsNoGuessOfTheCtPose) {
+  SimulationOptions o;
+  o.seed = 9;
+  const Simulation sim = SimulateMeasurements(robot_, nominal_, o);
+  // Start from X_MB = identity: 180° and 10 mm away from the docking pose.
+  const Calibration blind = Calibration::Nominal(robot_, "left");
+  const CalibrationReport r = Calibrate(robot_, blind, sim.measurements, CalibrationOptions{});
+  EXPECT_LT(r.validation_set.position_rms, 0.03 * kMm);
+}
+
 TEST_F(CalibrateTest, ToolRecalibrationNeedsFivePoses) {
   SimulationOptions o;
   o.calibration_poses = 4;
