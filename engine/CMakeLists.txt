@@ -1,5 +1,6 @@
 add_library(sclera_engine
   cli/anatomy_commands.cc
+  cli/calibration_commands.cc
   cli/cli.cc
   cli/eye_input.cc
   cli/kinematics_commands.cc

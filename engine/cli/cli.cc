@@ -5,6 +5,7 @@
 #include <CLI/CLI.hpp>
 
 #include "engine/cli/anatomy_commands.h"
+#include "engine/cli/calibration_commands.h"
 #include "engine/cli/commands.h"
 #include "engine/cli/oct_commands.h"
 #include "engine/cli/parse.h"
@@ -142,6 +143,38 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
                         "Find a tool of this shaft diameter [mm]: only its shadow is unknown");
   query_cmd->add_flag("--json", anatomy_query.json, "Machine-readable output");
 
+  CalibrateCliOptions calibrate;
+  CLI::App* calibrate_cmd = app.add_subcommand(
+      "calibrate", "CT / CT+FK / tool calibration from OCT measurements (paper, Calibration)");
+  calibrate_cmd->add_option("--robot", calibrate.robot_file, "Robot file (default: iriss2)");
+  calibrate_cmd->add_option("--arm", calibrate.arm, "Arm (default: the robot's first)");
+  calibrate_cmd->add_option("--measurements", calibrate.measurements, "Measurement CSV");
+  calibrate_cmd->add_option("--mode", calibrate.mode, "ct, ct+fk (default) or tool");
+  calibrate_cmd->add_option("--weight", calibrate.weight_mm,
+                            "Weight of the axis residual [mm] (default 10)");
+  calibrate_cmd->add_option("--base", calibrate.base,
+                            "Calibration to start from (needed by --mode tool)");
+  calibrate_cmd->add_option("--out", calibrate.out, "Calibration file to write");
+  calibrate_cmd->add_flag("--json", calibrate.json, "Machine-readable output");
+  SimulateCliOptions simulate;
+  CLI::App* simulate_cmd = calibrate_cmd->add_subcommand(
+      "simulate", "Measurements of a robot with assembly errors, as OCT would take them");
+  simulate_cmd->add_option("--robot", simulate.robot_file, "Robot file (default: iriss2)");
+  simulate_cmd->add_option("--arm", simulate.arm, "Arm (default: the robot's first)");
+  simulate_cmd->add_option("--perturb", simulate.perturb, "Assembly errors (YAML)");
+  simulate_cmd->add_option("--base", simulate.base, "Nominal calibration (its docking pose)");
+  simulate_cmd->add_option("--poses", simulate.poses, "Calibration poses (default 30)");
+  simulate_cmd->add_option("--validation-poses", simulate.validation_poses,
+                           "Validation poses (default: as many)");
+  simulate_cmd->add_option("--noise-position", simulate.noise_position,
+                           "RMS tip noise (default 15 um)");
+  simulate_cmd->add_option("--noise-axis", simulate.noise_axis,
+                           "RMS axis tilt (default 0.035 deg)");
+  simulate_cmd->add_option("--seed", simulate.seed, "Seed");
+  simulate_cmd->add_option("--out", simulate.out, "Measurement CSV to write")->required();
+  simulate_cmd->add_option("--truth", simulate.truth, "Also write the true calibration here");
+  simulate_cmd->add_flag("--json", simulate.json, "Machine-readable output");
+
   std::vector<std::string> reversed(args.rbegin(), args.rend());
   try {
     app.parse(reversed);
@@ -163,6 +196,8 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
     if (localize_cmd->parsed()) return RunLocalize(localize, out);
     if (segment_cmd->parsed()) return RunSegment(segment, out);
     if (build_cmd->parsed()) return RunAnatomyBuild(anatomy_build, out, err);
+    if (simulate_cmd->parsed()) return RunSimulate(simulate, out);
+    if (calibrate_cmd->parsed()) return RunCalibrate(calibrate, out);
     if (query_cmd->parsed()) return RunAnatomyQuery(anatomy_query, out, err);
     return RunDemo(demo, out);
   } catch (const UsageError& e) {

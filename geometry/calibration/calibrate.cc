@@ -11,6 +11,8 @@
 #include <Eigen/SVD>
 #include <unsupported/Eigen/LevenbergMarquardt>
 
+#include "geometry/io/yaml_reader.h"
+
 namespace sclera {
 
 std::string_view ToString(CalibrationMode mode) {
@@ -268,7 +270,16 @@ Simulation SimulateMeasurements(const RobotDescription& robot, const Calibration
   sim.truth.X_MB = TransformFromCt(t);
   sim.truth.mode = "simulated truth";
 
-  const CalibratedArm arm(robot, sim.truth);
+  sim.measurements = SimulatePoses(robot, sim.truth, o, rng());
+  return sim;
+}
+
+std::vector<PoseMeasurement> SimulatePoses(const RobotDescription& robot, const Calibration& truth,
+                                           const SimulationOptions& o, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> n(0.0, 1.0);
+  std::vector<PoseMeasurement> measurements;
+  const CalibratedArm arm(robot, truth);
   const JointLimits& limits = arm.limits();
   std::uniform_real_distribution<double> u(0.0, 1.0);
   const double min_theta2 = 5.0 * M_PI / 180.0;
@@ -293,9 +304,33 @@ Simulation SimulateMeasurements(const RobotDescription& robot, const Calibration
     const Eigen::Vector3d e1 = z.unitOrthogonal(), e2 = z.cross(e1);
     const double sigma_a = o.noise_axis / std::sqrt(2.0);
     m.z_M_tool = (z + sigma_a * n(rng) * e1 + sigma_a * n(rng) * e2).normalized();
-    sim.measurements.push_back(m);
+    measurements.push_back(m);
   }
-  return sim;
+  return measurements;
+}
+
+AssemblyErrors LoadAssemblyErrors(const std::filesystem::path& file) {
+  const YamlReader reader(file);
+  const YamlField root = reader.root();
+  AssemblyErrors e;
+  if (root.ExpectMap({"joint_offset", "insertion_offset", "axis_misalignment", "link_offset",
+                      "tool_offset", "ct_position", "ct_angle"})) {
+    const auto read = [&](const char* key, const Dimension& dimension, double* value) {
+      if (const std::optional<double> v = root.OptionalQuantity(key, dimension)) {
+        if (!(*v >= 0.0)) root.Child(key).Fail("a standard deviation must be ≥ 0");
+        *value = *v;
+      }
+    };
+    read("joint_offset", dim::kAngle, &e.joint_offset);
+    read("insertion_offset", dim::kLength, &e.insertion_offset);
+    read("axis_misalignment", dim::kAngle, &e.axis_misalignment);
+    read("link_offset", dim::kLength, &e.link_offset);
+    read("tool_offset", dim::kLength, &e.tool_offset);
+    read("ct_position", dim::kLength, &e.ct_position);
+    read("ct_angle", dim::kAngle, &e.ct_angle);
+  }
+  reader.ThrowIfErrors();
+  return e;
 }
 
 }  // namespace sclera

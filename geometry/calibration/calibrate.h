@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstdint>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -82,6 +83,12 @@ struct AssemblyErrors {
   double ct_angle = 1.0 * M_PI / 180.0;           ///< [rad]
 };
 
+/// Reads assembly errors from YAML (every key optional, each a quantity with its unit:
+/// joint_offset, axis_misalignment, ct_angle (angles); insertion_offset, link_offset,
+/// tool_offset, ct_position (lengths)); keys left out keep AssemblyErrors' defaults.
+/// @throws SchemaError naming file, line and field.
+[[nodiscard]] AssemblyErrors LoadAssemblyErrors(const std::filesystem::path& file);
+
 struct SimulationOptions {
   int calibration_poses = 30;
   int validation_poses = 30;
@@ -103,5 +110,11 @@ struct Simulation {
 [[nodiscard]] Simulation SimulateMeasurements(const RobotDescription& robot,
                                               const Calibration& nominal,
                                               const SimulationOptions& options);
+/// What OCT would measure of the arm `truth` at seeded poses (options' counts, ranges and
+/// noise; its errors are not used).
+[[nodiscard]] std::vector<PoseMeasurement> SimulatePoses(const RobotDescription& robot,
+                                                         const Calibration& truth,
+                                                         const SimulationOptions& options,
+                                                         std::uint64_t seed);
 
 }  // namespace sclera

@@ -76,6 +76,34 @@ TEST_F(CalibrateTest, NeedsNoGuessOfTheCtPose) {
   EXPECT_LT(r.validation_set.position_rms, 0.03 * kMm);
 }
 
+TEST_F(CalibrateTest, AToolExchangeIsRecalibratedFromFivePoses) {
+  SimulationOptions o;
+  o.seed = 4;
+  const Simulation sim = SimulateMeasurements(robot_, nominal_, o);
+  const CalibrationReport before =
+      Calibrate(robot_, nominal_, sim.measurements, CalibrationOptions{});
+  // The new tool sits differently in its holder: link 4's offsets and tilt change.
+  Calibration exchanged = sim.truth;
+  DhParameters::Vector& eta = exchanged.eta.eta;
+  const int l4 = DhParameters::kLinkStart[3];
+  eta[l4 + 0] += 0.4 * kMm;    // d4
+  eta[l4 + 2] += -0.3 * kMm;   // b4
+  eta[l4 + 3] += 0.4 * kDeg;   // β4
+  eta[l4 + 4] += 0.25 * kMm;   // a4
+  eta[l4 + 5] += -0.3 * kDeg;  // α4
+  SimulationOptions five = o;
+  five.calibration_poses = 5;
+  five.validation_poses = 30;
+  const std::vector<PoseMeasurement> after = SimulatePoses(robot_, exchanged, five, 77);
+  const CalibratedArm stale(robot_, before.calibration);
+  EXPECT_GT(EvaluateCalibration(stale, after, true).position_rms, 0.2 * kMm);
+  CalibrationOptions tool;
+  tool.mode = CalibrationMode::kTool;
+  const CalibrationReport r = Calibrate(robot_, before.calibration, after, tool);
+  EXPECT_LT(r.validation_set.position_rms, 0.03 * kMm);
+  RecordProperty("tool_validation_rms_um", std::to_string(r.validation_set.position_rms * 1e6));
+}
+
 TEST_F(CalibrateTest, ToolRecalibrationNeedsFivePoses) {
   SimulationOptions o;
   o.calibration_poses = 4;

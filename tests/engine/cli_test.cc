@@ -383,6 +383,42 @@ TEST(Cli, OctLocalizeOfAnOpticalPathScanReportsTheToolInGeometry) {
   EXPECT_LT((tip * 1e-3 - truth.tip).norm(), 0.1e-3);
 }
 
+TEST(Cli, CalibrateFromSimulatedMeasurementsReportsThePapersTables) {
+  const std::filesystem::path dir = test::TempDir("cli_calibrate");
+  const std::string csv = (dir / "m.csv").string();
+  ASSERT_EQ(RunSclera("calibrate simulate --poses 30 --seed 5 --out " + csv + " --truth " +
+                      (dir / "truth.yaml").string())
+                .exit_code,
+            0);
+  const Outcome o = RunSclera("calibrate --measurements " + csv + " --mode ct+fk --out " +
+                              (dir / "calib.yaml").string() + " --json");
+  ASSERT_EQ(o.exit_code, 0) << o.err;
+  const Json j = Json::parse(o.out);
+  EXPECT_EQ(j["mode"], "ct+fk");
+  for (const char* set : {"calibration", "validation"}) {
+    for (const char* key : {"position_rms_mm", "position_max_mm", "position_std_mm",
+                            "orientation_rms_deg", "orientation_max_deg", "orientation_std_deg"}) {
+      EXPECT_TRUE(j[set].contains(key)) << set << " " << key;
+      EXPECT_TRUE(j["nominal"][set].contains(key)) << set << " " << key;
+    }
+  }
+  EXPECT_LT(j["validation"]["position_rms_mm"].get<double>(), 0.03);
+  EXPECT_GT(j["nominal"]["validation"]["position_rms_mm"].get<double>(), 0.25);
+  EXPECT_FALSE(j["fixed_parameters"].empty());
+  EXPECT_EQ(j["singular_values"].size(), 24u);
+  // The file written is a calibration every command accepts.
+  const Outcome fk = RunSclera("fk --joints -20,15,5,0 --calibration " +
+                               (dir / "calib.yaml").string() + " --json");
+  EXPECT_EQ(fk.exit_code, 0) << fk.err;
+  // Bad input.
+  const Outcome mode = RunSclera("calibrate --measurements " + csv + " --mode fk --out x.yaml");
+  EXPECT_EQ(mode.exit_code, 2);
+  EXPECT_THAT(mode.err, HasSubstr("--mode: 'fk' is not a calibration mode"));
+  const Outcome tool = RunSclera("calibrate --measurements " + csv + " --mode tool --out x.yaml");
+  EXPECT_EQ(tool.exit_code, 2);
+  EXPECT_THAT(tool.err, HasSubstr("--base"));
+}
+
 TEST(Cli, PhantomRejectsBadOptions) {
   const std::string out = " --out " + (test::TempDir("cli_phantom_bad") / "eye").string();
   const std::pair<std::string, std::string> cases[] = {
