@@ -8,6 +8,7 @@
 #include "engine/cli/cli.h"
 #include "engine/cli/parse.h"
 #include "geometry/calibration/calibrate.h"
+#include "geometry/calibration/rcm.h"
 #include "geometry/io/units.h"
 
 namespace sclera::cli {
@@ -151,6 +152,45 @@ int RunSimulate(const SimulateCliOptions& o, std::ostream& out) {
   } else {
     out << fmt::format("{} calibration and {} validation poses written to {}\n",
                        options.calibration_poses, options.validation_poses, o.out);
+  }
+  return kExitOk;
+}
+
+int RunRcm(const RcmCliOptions& o, std::ostream& out) {
+  if (o.measurements.empty()) throw UsageError("--measurements: a measurement file is needed");
+  const std::vector<PoseMeasurement> measurements = LoadMeasurements(o.measurements);
+  const auto json_of = [](const RcmEstimate& r) {
+    return Json{{"rcm_M_mm", {r.p_M_rcm.x() * 1e3, r.p_M_rcm.y() * 1e3, r.p_M_rcm.z() * 1e3}},
+                {"rms_mm", r.rms * 1e3},
+                {"max_mm", r.max * 1e3},
+                {"std_mm", r.std * 1e3},
+                {"lines", r.lines}};
+  };
+  RcmEstimate measured;
+  try {
+    measured = EstimateRcm(MeasuredToolLines(measurements));
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(fmt::format("{}: {}", o.measurements, e.what()));
+  }
+  Json j = json_of(measured);
+  std::string model_text;
+  if (!o.calibration.empty()) {
+    const RobotAndStart r = Open(o.robot_file, "", o.calibration);
+    const RcmEstimate model =
+        EstimateRcm(ModelToolLines(CalibratedArm(r.robot, r.start), measurements));
+    j["estimated"] = json_of(model);
+    model_text =
+        fmt::format("; the calibrated model's at ({:.4f}, {:.4f}, {:.4f}) mm",
+                    model.p_M_rcm.x() * 1e3, model.p_M_rcm.y() * 1e3, model.p_M_rcm.z() * 1e3);
+  }
+  if (o.json) {
+    out << j.dump() << "\n";
+  } else {
+    out << fmt::format(
+        "RCM at ({:.4f}, {:.4f}, {:.4f}) mm in M from {} tool lines: error RMS {:.4f} mm, max "
+        "{:.4f} mm, std {:.4f} mm{}\n",
+        measured.p_M_rcm.x() * 1e3, measured.p_M_rcm.y() * 1e3, measured.p_M_rcm.z() * 1e3,
+        measured.lines, measured.rms * 1e3, measured.max * 1e3, measured.std * 1e3, model_text);
   }
   return kExitOk;
 }

@@ -33,6 +33,17 @@ struct SimulateCliOptions {
   bool json = false;
 };
 
+/// `sclera rcm` options.
+struct RcmCliOptions {
+  std::string measurements;
+  std::string calibration;  ///< optional: also the model's RCM
+  std::string robot_file;
+  bool json = false;
+};
+
+/// The least-squares RCM point of the measured tool lines and its error statistics. Exit 0.
+int RunRcm(const RcmCliOptions& options, std::ostream& out);
+
 /// Calibrates from a measurement file and writes the calibration. Exit 0.
 int RunCalibrate(const CalibrateCliOptions& options, std::ostream& out);
 /// Writes simulated measurements of a robot with assembly errors. Exit 0.

@@ -175,6 +175,14 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   simulate_cmd->add_option("--truth", simulate.truth, "Also write the true calibration here");
   simulate_cmd->add_flag("--json", simulate.json, "Machine-readable output");
 
+  RcmCliOptions rcm;
+  CLI::App* rcm_cmd = app.add_subcommand(
+      "rcm", "The remote centre of motion from measured tool lines (paper, RCM evaluation)");
+  rcm_cmd->add_option("--measurements", rcm.measurements, "Measurement CSV")->required();
+  rcm_cmd->add_option("--calibration", rcm.calibration, "Also the calibrated model's RCM");
+  rcm_cmd->add_option("--robot", rcm.robot_file, "Robot file (default: iriss2)");
+  rcm_cmd->add_flag("--json", rcm.json, "Machine-readable output");
+
   std::vector<std::string> reversed(args.rbegin(), args.rend());
   try {
     app.parse(reversed);
@@ -197,6 +205,7 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
     if (segment_cmd->parsed()) return RunSegment(segment, out);
     if (build_cmd->parsed()) return RunAnatomyBuild(anatomy_build, out, err);
     if (simulate_cmd->parsed()) return RunSimulate(simulate, out);
+    if (rcm_cmd->parsed()) return RunRcm(rcm, out);
     if (calibrate_cmd->parsed()) return RunCalibrate(calibrate, out);
     if (query_cmd->parsed()) return RunAnatomyQuery(anatomy_query, out, err);
     return RunDemo(demo, out);

@@ -4,4 +4,5 @@
 target_sources(sclera_geometry PRIVATE
   ${CMAKE_CURRENT_LIST_DIR}/calibrate.cc
   ${CMAKE_CURRENT_LIST_DIR}/measurements.cc
+  ${CMAKE_CURRENT_LIST_DIR}/rcm.cc
 )

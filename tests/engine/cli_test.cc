@@ -410,6 +410,19 @@ TEST(Cli, CalibrateFromSimulatedMeasurementsReportsThePapersTables) {
   const Outcome fk = RunSclera("fk --joints -20,15,5,0 --calibration " +
                                (dir / "calib.yaml").string() + " --json");
   EXPECT_EQ(fk.exit_code, 0) << fk.err;
+  // The RCM of the measured lines, and of the calibrated model's lines, near each other.
+  const Outcome rcm = RunSclera("rcm --measurements " + csv + " --calibration " +
+                                (dir / "calib.yaml").string() + " --json");
+  ASSERT_EQ(rcm.exit_code, 0) << rcm.err;
+  const Json r = Json::parse(rcm.out);
+  ASSERT_EQ(r["rcm_M_mm"].size(), 3u);
+  ASSERT_EQ(r["estimated"]["rcm_M_mm"].size(), 3u);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_NEAR(r["rcm_M_mm"][k].get<double>(), r["estimated"]["rcm_M_mm"][k].get<double>(), 0.03);
+  }
+  // The simulated assembly errors make the tool lines miss a single point (a real RCM error of
+  // tenths of a mm); the calibrated model reproduces it to within the OCT noise.
+  EXPECT_NEAR(r["rms_mm"].get<double>(), r["estimated"]["rms_mm"].get<double>(), 0.03);
   // Bad input.
   const Outcome mode = RunSclera("calibrate --measurements " + csv + " --mode fk --out x.yaml");
   EXPECT_EQ(mode.exit_code, 2);
