@@ -183,6 +183,28 @@ int RunRcm(const RcmCliOptions& o, std::ostream& out) {
         fmt::format("; the calibrated model's at ({:.4f}, {:.4f}, {:.4f}) mm",
                     model.p_M_rcm.x() * 1e3, model.p_M_rcm.y() * 1e3, model.p_M_rcm.z() * 1e3);
   }
+  // Repeatability, when some pose was measured more than once.
+  std::string repeat_text;
+  bool repeated = false;
+  for (std::size_t a = 0; a < measurements.size() && !repeated; ++a) {
+    for (std::size_t b = a + 1; b < measurements.size() && !repeated; ++b) {
+      repeated = measurements[a].pose_id == measurements[b].pose_id;
+    }
+  }
+  if (repeated) {
+    const Repeatability rep = EstimateRepeatability(measurements);
+    constexpr double kDeg = 180.0 / M_PI;
+    j["repeatability"] = {{"poses", rep.poses},
+                          {"measurements", rep.measurements},
+                          {"position_rms_mm", rep.position_rms * 1e3},
+                          {"position_max_mm", rep.position_max * 1e3},
+                          {"position_std_mm", rep.position_std * 1e3},
+                          {"orientation_rms_deg", rep.orientation_rms * kDeg},
+                          {"orientation_max_deg", rep.orientation_max * kDeg},
+                          {"orientation_std_deg", rep.orientation_std * kDeg}};
+    repeat_text = fmt::format("; repeatability over {} repeated poses: {:.4f} mm, {:.4f} deg RMS",
+                              rep.poses, rep.position_rms * 1e3, rep.orientation_rms * kDeg);
+  }
   if (o.json) {
     out << j.dump() << "\n";
   } else {
@@ -190,7 +212,8 @@ int RunRcm(const RcmCliOptions& o, std::ostream& out) {
         "RCM at ({:.4f}, {:.4f}, {:.4f}) mm in M from {} tool lines: error RMS {:.4f} mm, max "
         "{:.4f} mm, std {:.4f} mm{}\n",
         measured.p_M_rcm.x() * 1e3, measured.p_M_rcm.y() * 1e3, measured.p_M_rcm.z() * 1e3,
-        measured.lines, measured.rms * 1e3, measured.max * 1e3, measured.std * 1e3, model_text);
+        measured.lines, measured.rms * 1e3, measured.max * 1e3, measured.std * 1e3,
+        model_text + repeat_text);
   }
   return kExitOk;
 }

@@ -1,7 +1,10 @@
 #include "geometry/calibration/rcm.h"
 
+#include <algorithm>
 #include <cmath>
+#include <map>
 #include <stdexcept>
+#include <string>
 
 #include <fmt/format.h>
 #include <Eigen/Cholesky>
@@ -58,6 +61,46 @@ std::vector<ToolLine> ModelToolLines(const CalibratedArm& arm,
     out.push_back({X.translation(), X.rotation().col(2)});
   }
   return out;
+}
+
+Repeatability EstimateRepeatability(const std::vector<PoseMeasurement>& m) {
+  std::map<std::string, std::vector<const PoseMeasurement*>> groups;
+  for (const PoseMeasurement& p : m) groups[p.pose_id].push_back(&p);
+  std::vector<double> dp, da;
+  Repeatability r;
+  for (const auto& [id, group] : groups) {
+    if (group.size() < 2) continue;
+    ++r.poses;
+    Eigen::Vector3d tip = Eigen::Vector3d::Zero(), axis = Eigen::Vector3d::Zero();
+    for (const PoseMeasurement* p : group) {
+      tip += p->p_M_tip;
+      axis += p->z_M_tool;
+    }
+    tip /= static_cast<double>(group.size());
+    axis.normalize();
+    for (const PoseMeasurement* p : group) {
+      dp.push_back((p->p_M_tip - tip).norm());
+      da.push_back(std::acos(std::clamp(p->z_M_tool.dot(axis), -1.0, 1.0)));
+    }
+  }
+  if (r.poses == 0) {
+    throw std::invalid_argument("repeatability needs a pose_id measured at least twice; none is");
+  }
+  r.measurements = static_cast<int>(dp.size());
+  const auto stats = [](const std::vector<double>& e, double* rms, double* max, double* sd) {
+    double sum = 0.0, sum2 = 0.0;
+    for (double x : e) {
+      sum += x;
+      sum2 += x * x;
+      *max = std::max(*max, x);
+    }
+    const double n = static_cast<double>(e.size());
+    *rms = std::sqrt(sum2 / n);
+    *sd = std::sqrt(std::max(0.0, sum2 / n - (sum / n) * (sum / n)));
+  };
+  stats(dp, &r.position_rms, &r.position_max, &r.position_std);
+  stats(da, &r.orientation_rms, &r.orientation_max, &r.orientation_std);
+  return r;
 }
 
 }  // namespace sclera

@@ -34,4 +34,16 @@ struct RcmEstimate {
 [[nodiscard]] std::vector<ToolLine> ModelToolLines(const CalibratedArm& arm,
                                                    const std::vector<PoseMeasurement>& m);
 
+/// Repeatability from repeated measurements of the same commanded poses (paper's precision
+/// tables): for every pose_id measured at least twice, each measurement's distance to that
+/// pose's mean tip and angle to its mean axis; their RMS, max and std over all such poses.
+struct Repeatability {
+  int poses = 0;         ///< pose_ids measured at least twice
+  int measurements = 0;  ///< measurements of those
+  double position_rms = 0.0, position_max = 0.0, position_std = 0.0;           ///< [m]
+  double orientation_rms = 0.0, orientation_max = 0.0, orientation_std = 0.0;  ///< [rad]
+};
+/// @throws std::invalid_argument when no pose_id is measured twice.
+[[nodiscard]] Repeatability EstimateRepeatability(const std::vector<PoseMeasurement>& m);
+
 }  // namespace sclera
