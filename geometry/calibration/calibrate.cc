@@ -11,6 +11,7 @@
 #include <Eigen/SVD>
 #include <unsupported/Eigen/LevenbergMarquardt>
 
+#include "geometry/calibration/spread.h"
 #include "geometry/io/yaml_reader.h"
 
 namespace sclera {
@@ -134,21 +135,13 @@ ErrorStatistics EvaluateCalibration(const CalibratedArm& arm,
   ErrorStatistics s;
   s.poses = static_cast<int>(dp.size());
   if (dp.empty()) return s;
-  const auto stats = [](const std::vector<double>& e, double* rms, double* max, double* std_dev) {
-    double sum = 0.0, sum2 = 0.0;
-    *max = 0.0;
-    for (double x : e) {
-      sum += x;
-      sum2 += x * x;
-      *max = std::max(*max, x);
-    }
-    const double n = static_cast<double>(e.size());
-    *rms = std::sqrt(sum2 / n);
-    const double mean = sum / n;
-    *std_dev = std::sqrt(std::max(0.0, sum2 / n - mean * mean));
-  };
-  stats(dp, &s.position_rms, &s.position_max, &s.position_std);
-  stats(da, &s.orientation_rms, &s.orientation_max, &s.orientation_std);
+  const Spread p = SpreadOf(dp), a = SpreadOf(da);
+  s.position_rms = p.rms;
+  s.position_max = p.max;
+  s.position_std = p.std;
+  s.orientation_rms = a.rms;
+  s.orientation_max = a.max;
+  s.orientation_std = a.std;
   return s;
 }
 

@@ -10,6 +10,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 
+#include "geometry/calibration/spread.h"
 #include "geometry/kinematics/calibrated_arm.h"
 
 namespace sclera {
@@ -34,16 +35,12 @@ RcmEstimate EstimateRcm(const std::vector<ToolLine>& lines) {
   RcmEstimate r;
   r.p_M_rcm = A.ldlt().solve(b);
   r.lines = static_cast<int>(lines.size());
-  double sum = 0.0, sum2 = 0.0;
-  for (const ToolLine& l : lines) {
-    const double d = DistanceToLine(l.p_M, l.u_M, r.p_M_rcm);
-    sum += d;
-    sum2 += d * d;
-    r.max = std::max(r.max, d);
-  }
-  const double n = static_cast<double>(lines.size());
-  r.rms = std::sqrt(sum2 / n);
-  r.std = std::sqrt(std::max(0.0, sum2 / n - (sum / n) * (sum / n)));
+  std::vector<double> distances;
+  for (const ToolLine& l : lines) distances.push_back(DistanceToLine(l.p_M, l.u_M, r.p_M_rcm));
+  const Spread d = SpreadOf(distances);
+  r.rms = d.rms;
+  r.max = d.max;
+  r.std = d.std;
   return r;
 }
 
@@ -87,19 +84,13 @@ Repeatability EstimateRepeatability(const std::vector<PoseMeasurement>& m) {
     throw std::invalid_argument("repeatability needs a pose_id measured at least twice; none is");
   }
   r.measurements = static_cast<int>(dp.size());
-  const auto stats = [](const std::vector<double>& e, double* rms, double* max, double* sd) {
-    double sum = 0.0, sum2 = 0.0;
-    for (double x : e) {
-      sum += x;
-      sum2 += x * x;
-      *max = std::max(*max, x);
-    }
-    const double n = static_cast<double>(e.size());
-    *rms = std::sqrt(sum2 / n);
-    *sd = std::sqrt(std::max(0.0, sum2 / n - (sum / n) * (sum / n)));
-  };
-  stats(dp, &r.position_rms, &r.position_max, &r.position_std);
-  stats(da, &r.orientation_rms, &r.orientation_max, &r.orientation_std);
+  const Spread p = SpreadOf(dp), a = SpreadOf(da);
+  r.position_rms = p.rms;
+  r.position_max = p.max;
+  r.position_std = p.std;
+  r.orientation_rms = a.rms;
+  r.orientation_max = a.max;
+  r.orientation_std = a.std;
   return r;
 }
 
