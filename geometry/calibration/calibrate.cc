@@ -310,7 +310,8 @@ AssemblyErrors LoadAssemblyErrors(const std::filesystem::path& file) {
                       "tool_offset", "ct_position", "ct_angle"})) {
     const auto read = [&](const char* key, const Dimension& dimension, double* value) {
       if (const std::optional<double> v = root.OptionalQuantity(key, dimension)) {
-        if (!(*v >= 0.0)) root.Child(key).Fail("a standard deviation must be ≥ 0");
+        // NaN: already reported (a wrong unit); only a real negative value is new here.
+        if (std::isfinite(*v) && *v < 0.0) root.Child(key).Fail("a standard deviation must be ≥ 0");
         *value = *v;
       }
     };

@@ -1,9 +1,12 @@
 #include "geometry/calibration/calibrate.h"
 
+#include <algorithm>
 #include <cmath>
+#include <fstream>
 
 #include <gtest/gtest.h>
 
+#include "geometry/io/yaml_reader.h"
 #include "tests/support/test_data.h"
 
 namespace sclera {
@@ -102,6 +105,59 @@ TEST_F(CalibrateTest, AToolExchangeIsRecalibratedFromFivePoses) {
   const CalibrationReport r = Calibrate(robot_, before.calibration, after, tool);
   EXPECT_LT(r.validation_set.position_rms, 0.03 * kMm);
   RecordProperty("tool_validation_rms_um", std::to_string(r.validation_set.position_rms * 1e6));
+}
+
+TEST_F(CalibrateTest, DirectionsTheCampaignCannotSeeAreFoundAndFixed) {
+  // Without tool roll (θ4 the same at every pose), the tool link's lateral offsets and tilt
+  // cannot be told from the other links': a campaign that never rolls the tool must say so.
+  SimulationOptions o;
+  o.seed = 12;
+  o.noise_position = 0.0;
+  o.noise_axis = 0.0;
+  const Simulation sim = SimulateMeasurements(robot_, nominal_, o);
+  const CalibrationReport rolling =
+      Calibrate(robot_, nominal_, sim.measurements, CalibrationOptions{});
+  std::vector<PoseMeasurement> no_roll = SimulatePoses(robot_, sim.truth, o, 13);
+  const CalibratedArm truth(robot_, sim.truth);
+  for (PoseMeasurement& m : no_roll) {
+    m.q[kTheta4] = 0.7;
+    const RigidTransform X = truth.ToolPoseInM(m.q, m.stage);
+    m.p_M_tip = X.translation();
+    m.z_M_tool = X.rotation().col(2);
+  }
+  const CalibrationReport fixed = Calibrate(robot_, nominal_, no_roll, CalibrationOptions{});
+  EXPECT_GT(fixed.fixed_parameters.size(), rolling.fixed_parameters.size() + 1);
+  const auto has = [&](const std::string& name) {
+    return std::find(fixed.fixed_parameters.begin(), fixed.fixed_parameters.end(), name) !=
+           fixed.fixed_parameters.end();
+  };
+  EXPECT_TRUE(has("b4") || has("a4") || has("alpha4") || has("beta4"));
+  // Fixing them loses nothing the campaign can see: its poses are still fit exactly.
+  EXPECT_LT(fixed.validation_set.position_rms, 0.1e-6);
+  // The singular values say why: the smallest are (numerically) zero.
+  EXPECT_LT(fixed.singular_values.back(), 1e-6 * fixed.singular_values.front());
+}
+
+TEST_F(CalibrateTest, AssemblyErrorFileKeepsDefaultsAndChecksUnits) {
+  const std::filesystem::path dir = test::TempDir("assembly_errors");
+  {
+    std::ofstream(dir / "ok.yaml") << "joint_offset: 1 deg\nct_position: 2 mm\n";
+    std::ofstream(dir / "bad.yaml") << "joint_offset: 1 mm\nlink_offset: -1 mm\nwobble: 3 deg\n";
+  }
+  const AssemblyErrors e = LoadAssemblyErrors(dir / "ok.yaml");
+  EXPECT_NEAR(e.joint_offset, 1 * kDeg, 1e-15);
+  EXPECT_NEAR(e.ct_position, 2 * kMm, 1e-15);
+  EXPECT_EQ(e.tool_offset, AssemblyErrors{}.tool_offset);
+  try {
+    (void)LoadAssemblyErrors(dir / "bad.yaml");
+    FAIL() << "accepted";
+  } catch (const SchemaError& err) {
+    EXPECT_EQ(err.problems().size(), 3u) << err.what();
+    const std::string text = err.what();
+    EXPECT_NE(text.find("bad.yaml:1:"), std::string::npos) << text;
+    EXPECT_NE(text.find("link_offset"), std::string::npos) << text;
+    EXPECT_NE(text.find("wobble"), std::string::npos) << text;
+  }
 }
 
 TEST_F(CalibrateTest, ToolRecalibrationNeedsFivePoses) {
