@@ -84,6 +84,8 @@ int RunCalibrate(const CalibrateCliOptions& o, std::ostream& out) {
     throw UsageError(fmt::format("--weight: {} mm is not a positive weight", o.weight_mm));
   }
   options.axis_weight = o.weight_mm * 1e-3;
+  options.noise_position = Quantity("--noise-position", o.noise_position, dim::kLength);
+  options.noise_axis = Quantity("--noise-axis", o.noise_axis, dim::kAngle);
   const RobotAndStart r = Open(o.robot_file, o.arm, o.base);
   const std::vector<PoseMeasurement> measurements = LoadMeasurements(o.measurements);
   CalibrationReport report;
@@ -103,16 +105,31 @@ int RunCalibrate(const CalibrateCliOptions& o, std::ostream& out) {
     j["fixed_parameters"] = report.fixed_parameters;
     j["estimated_parameters"] = report.estimated_parameters;
     j["singular_values"] = report.singular_values;
+    // Each parameter in the calibration file's units (mm or deg), with its standard deviation
+    // under the assumed noise (0 when fixed).
+    Json parameters = Json::array();
+    for (const ParameterEstimate& p : report.parameters) {
+      const double k = p.angle ? 180.0 / M_PI : 1e3;
+      parameters.push_back({{"name", p.name},
+                            {"unit", p.angle ? "deg" : "mm"},
+                            {"value", p.value * k},
+                            {"start", p.start * k},
+                            {"std", p.std * k},
+                            {"estimated", p.estimated}});
+    }
+    j["parameters"] = parameters;
+    j["noise_factor"] = report.noise_factor;
     j["file"] = o.out;
     out << j.dump() << "\n";
   } else {
     out << fmt::format(
         "{} calibration from {} poses: validation position RMS {:.4f} mm (before {:.4f}), "
-        "orientation RMS {:.4f} deg; {} parameters fixed as unobservable; written to {}\n",
+        "orientation RMS {:.4f} deg; {} parameters fixed as unobservable; residuals {:.2f}x "
+        "the assumed noise; written to {}\n",
         ToString(options.mode), report.calibration_set.poses,
         report.validation_set.position_rms * 1e3, report.nominal_validation_set.position_rms * 1e3,
         report.validation_set.orientation_rms * 180.0 / M_PI, report.fixed_parameters.size(),
-        o.out);
+        std::sqrt(report.noise_factor), o.out);
   }
   return kExitOk;
 }
@@ -139,19 +156,86 @@ int RunSimulate(const SimulateCliOptions& o, std::ostream& out) {
     // A docking pose: the OCT 10 mm above the RCM, looking down the tool axis at rest.
     nominal.X_MB = RigidTransform(RotX(M_PI), Eigen::Vector3d(0.0, 0.0, 10e-3));
   }
-  const Simulation sim = SimulateMeasurements(r.robot, nominal, options);
+  if (o.repeat < 1 || o.repeat > 10000) {
+    throw UsageError(fmt::format("--repeat: {} is not in [1, 10000]", o.repeat));
+  }
+  if (o.tool_exchange && o.repeat < 2) {
+    throw UsageError("--tool-exchange: needs --repeat of at least 2 (the exchanges)");
+  }
+  Simulation sim = SimulateMeasurements(r.robot, nominal, options);
+  if (o.repeat > 1) {
+    // Precision measurements of the same (simulated true) robot: the poses repeated.
+    SimulationOptions precision = options;
+    precision.validation_poses = 0;
+    sim.measurements =
+        SimulatePrecision(r.robot, sim.truth, precision, o.repeat, o.tool_exchange, o.seed + 1);
+    options.validation_poses = 0;
+  }
   SaveMeasurements(sim.measurements, o.out);
   if (!o.truth.empty()) SaveCalibration(sim.truth, o.truth);
   if (o.json) {
     out << Json{{"poses", options.calibration_poses},
                 {"validation_poses", options.validation_poses},
+                {"repeat", o.repeat},
+                {"tool_exchange", o.tool_exchange},
                 {"file", o.out},
                 {"truth", o.truth}}
                .dump()
         << "\n";
   } else {
-    out << fmt::format("{} calibration and {} validation poses written to {}\n",
-                       options.calibration_poses, options.validation_poses, o.out);
+    if (o.repeat > 1) {
+      out << fmt::format("{} poses measured {} times each{} written to {}\n",
+                         options.calibration_poses, o.repeat,
+                         o.tool_exchange ? " (the tool remounted before each)" : "", o.out);
+    } else {
+      out << fmt::format("{} calibration and {} validation poses written to {}\n",
+                         options.calibration_poses, options.validation_poses, o.out);
+    }
+  }
+  return kExitOk;
+}
+
+namespace {
+
+Json RepeatabilityJson(const Repeatability& rep) {
+  constexpr double kDeg = 180.0 / M_PI;
+  return Json{{"poses", rep.poses},
+              {"measurements", rep.measurements},
+              {"position_rms_mm", rep.position_rms * 1e3},
+              {"position_max_mm", rep.position_max * 1e3},
+              {"position_std_mm", rep.position_std * 1e3},
+              {"orientation_rms_deg", rep.orientation_rms * kDeg},
+              {"orientation_max_deg", rep.orientation_max * kDeg},
+              {"orientation_std_deg", rep.orientation_std * kDeg}};
+}
+
+}  // namespace
+
+int RunPrecision(const PrecisionCliOptions& o, std::ostream& out) {
+  if (o.kind != "repeatability" && o.kind != "tool-exchange") {
+    throw UsageError(fmt::format("--kind: '{}' is not repeatability or tool-exchange", o.kind));
+  }
+  const std::vector<PoseMeasurement> measurements = LoadMeasurements(o.measurements);
+  Repeatability rep;
+  try {
+    rep = EstimateRepeatability(measurements);
+  } catch (const std::invalid_argument& e) {
+    throw UsageError(fmt::format("{}: {}", o.measurements, e.what()));
+  }
+  // The computation is the same; what the repeats were (the same command sent again, or the
+  // tool removed and mounted again at a fixed pose) decides what the spread measures.
+  const std::string what = o.kind == "repeatability" ? "repeatability" : "tool-exchange error";
+  if (o.json) {
+    Json j{{"kind", o.kind}};
+    j.update(RepeatabilityJson(rep));
+    out << j.dump() << "\n";
+  } else {
+    out << fmt::format(
+        "{} over {} poses ({} measurements): position RMS {:.4f} mm, max {:.4f} mm, std {:.4f} "
+        "mm; orientation RMS {:.4f} deg, max {:.4f} deg, std {:.4f} deg\n",
+        what, rep.poses, rep.measurements, rep.position_rms * 1e3, rep.position_max * 1e3,
+        rep.position_std * 1e3, rep.orientation_rms * 180.0 / M_PI,
+        rep.orientation_max * 180.0 / M_PI, rep.orientation_std * 180.0 / M_PI);
   }
   return kExitOk;
 }
@@ -194,14 +278,7 @@ int RunRcm(const RcmCliOptions& o, std::ostream& out) {
   if (repeated) {
     const Repeatability rep = EstimateRepeatability(measurements);
     constexpr double kDeg = 180.0 / M_PI;
-    j["repeatability"] = {{"poses", rep.poses},
-                          {"measurements", rep.measurements},
-                          {"position_rms_mm", rep.position_rms * 1e3},
-                          {"position_max_mm", rep.position_max * 1e3},
-                          {"position_std_mm", rep.position_std * 1e3},
-                          {"orientation_rms_deg", rep.orientation_rms * kDeg},
-                          {"orientation_max_deg", rep.orientation_max * kDeg},
-                          {"orientation_std_deg", rep.orientation_std * kDeg}};
+    j["repeatability"] = RepeatabilityJson(rep);
     repeat_text = fmt::format("; repeatability over {} repeated poses: {:.4f} mm, {:.4f} deg RMS",
                               rep.poses, rep.position_rms * 1e3, rep.orientation_rms * kDeg);
   }

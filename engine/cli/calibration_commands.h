@@ -11,8 +11,10 @@ struct CalibrateCliOptions {
   std::string arm;
   std::string measurements;
   std::string mode = "ct+fk";
-  double weight_mm = 10.0;  ///< axis residual weight [mm per unit of axis difference]
-  std::string base;         ///< a calibration to start from (required for --mode tool)
+  double weight_mm = 10.0;               ///< axis residual weight [mm per unit of axis difference]
+  std::string base;                      ///< a calibration to start from (required for --mode tool)
+  std::string noise_position = "15 um";  ///< assumed OCT noise, for the parameters' std
+  std::string noise_axis = "0.035 deg";
   std::string out;
   bool json = false;
 };
@@ -28,6 +30,8 @@ struct SimulateCliOptions {
   std::string noise_position = "15 um";
   std::string noise_axis = "0.035 deg";
   unsigned long long seed = 1;
+  int repeat = 1;              ///< >1: precision measurements, each pose measured this often
+  bool tool_exchange = false;  ///< with repeat: the tool is remounted before each measurement
   std::string out;
   std::string truth;  ///< where to write the simulated true calibration; empty: nowhere
   bool json = false;
@@ -40,6 +44,16 @@ struct RcmCliOptions {
   std::string robot_file;
   bool json = false;
 };
+
+/// `sclera precision` options.
+struct PrecisionCliOptions {
+  std::string measurements;
+  std::string kind = "repeatability";  ///< or "tool-exchange"
+  bool json = false;
+};
+
+/// Repeatability or tool-exchange error (paper's precision tables) of repeated poses. Exit 0.
+int RunPrecision(const PrecisionCliOptions& options, std::ostream& out);
 
 /// The least-squares RCM point of the measured tool lines and its error statistics. Exit 0.
 int RunRcm(const RcmCliOptions& options, std::ostream& out);

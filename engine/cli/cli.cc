@@ -154,6 +154,10 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
                             "Weight of the axis residual [mm] (default 10)");
   calibrate_cmd->add_option("--base", calibrate.base,
                             "Calibration to start from (needed by --mode tool)");
+  calibrate_cmd->add_option("--noise-position", calibrate.noise_position,
+                            "Assumed RMS tip noise, for the parameters' std (default 15 um)");
+  calibrate_cmd->add_option("--noise-axis", calibrate.noise_axis,
+                            "Assumed RMS axis tilt (default 0.035 deg)");
   calibrate_cmd->add_option("--out", calibrate.out, "Calibration file to write");
   calibrate_cmd->add_flag("--json", calibrate.json, "Machine-readable output");
   SimulateCliOptions simulate;
@@ -171,6 +175,10 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   simulate_cmd->add_option("--noise-axis", simulate.noise_axis,
                            "RMS axis tilt (default 0.035 deg)");
   simulate_cmd->add_option("--seed", simulate.seed, "Seed");
+  simulate_cmd->add_option("--repeat", simulate.repeat,
+                           "Precision measurements: each pose measured this often (default 1)");
+  simulate_cmd->add_flag("--tool-exchange", simulate.tool_exchange,
+                         "With --repeat: the tool remounted before each measurement");
   simulate_cmd->add_option("--out", simulate.out, "Measurement CSV to write")->required();
   simulate_cmd->add_option("--truth", simulate.truth, "Also write the true calibration here");
   simulate_cmd->add_flag("--json", simulate.json, "Machine-readable output");
@@ -182,6 +190,15 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   rcm_cmd->add_option("--calibration", rcm.calibration, "Also the calibrated model's RCM");
   rcm_cmd->add_option("--robot", rcm.robot_file, "Robot file (default: iriss2)");
   rcm_cmd->add_flag("--json", rcm.json, "Machine-readable output");
+
+  PrecisionCliOptions precision;
+  CLI::App* precision_cmd = app.add_subcommand(
+      "precision", "Repeatability or tool-exchange error of repeated poses (paper, Precision)");
+  precision_cmd->add_option("--measurements", precision.measurements, "Measurement CSV")
+      ->required();
+  precision_cmd->add_option("--kind", precision.kind,
+                            "repeatability (default) or tool-exchange: what the repeats were");
+  precision_cmd->add_flag("--json", precision.json, "Machine-readable output");
 
   std::vector<std::string> reversed(args.rbegin(), args.rend());
   try {
@@ -206,6 +223,7 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
     if (build_cmd->parsed()) return RunAnatomyBuild(anatomy_build, out, err);
     if (simulate_cmd->parsed()) return RunSimulate(simulate, out);
     if (rcm_cmd->parsed()) return RunRcm(rcm, out);
+    if (precision_cmd->parsed()) return RunPrecision(precision, out);
     if (calibrate_cmd->parsed()) return RunCalibrate(calibrate, out);
     if (query_cmd->parsed()) return RunAnatomyQuery(anatomy_query, out, err);
     return RunDemo(demo, out);

@@ -120,6 +120,61 @@ struct Residuals : Eigen::DenseFunctor<double> {
   }
 };
 
+// The standard deviations of the free parameters at the solution x (into report->parameters,
+// in the order of `r.free`) and the noise factor. The estimator minimizes |f|², so its
+// covariance is the sandwich A⁻¹ (Jᵀ Σ J) A⁻¹ with A = JᵀJ; Σ per pose is σ_p² I for the tip
+// (σ_p per component) and w² σ_a² (I − z zᵀ) for the axis, whose noise is a tilt.
+void EstimateUncertainty(const Residuals& r, const Eigen::VectorXd& x,
+                         const CalibrationOptions& options, CalibrationReport* report) {
+  const auto n = static_cast<Eigen::Index>(r.free.size());
+  const auto m = static_cast<Eigen::Index>(6 * r.poses.size());
+  Eigen::MatrixXd J(m, n);
+  Eigen::VectorXd f(m);
+  r.df(x, J);
+  r(x, f);
+  const double sp2 = options.noise_position * options.noise_position / 3.0;
+  const double sa2 = r.w * r.w * options.noise_axis * options.noise_axis / 2.0;
+  Eigen::MatrixXd JtSJ = Eigen::MatrixXd::Zero(n, n);
+  double chi2 = 0.0;
+  const CalibratedArm arm(r.robot, WithGamma(r.start, r.Full(x)));
+  for (std::size_t k = 0; k < r.poses.size(); ++k) {
+    const auto row = static_cast<Eigen::Index>(6 * k);
+    const Eigen::Vector3d z = arm.ToolPoseInM(r.poses[k]->q, r.poses[k]->stage).rotation().col(2);
+    const Eigen::Matrix3d P = Eigen::Matrix3d::Identity() - z * z.transpose();
+    const auto Jp = J.middleRows(row, 3);
+    const auto Ja = J.middleRows(row + 3, 3);
+    JtSJ.noalias() += sp2 * Jp.transpose() * Jp + sa2 * Ja.transpose() * P * Ja;
+    const Eigen::Vector3d fa = f.segment<3>(row + 3);
+    chi2 += f.segment<3>(row).squaredNorm() / sp2 + (P * fa).squaredNorm() / sa2;
+  }
+  const Eigen::MatrixXd A = J.transpose() * J;
+  const Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> A_inv(A);
+  const Eigen::MatrixXd C = A_inv.solve(A_inv.solve(JtSJ).transpose());
+  report->parameters.clear();
+  for (Eigen::Index k = 0; k < n; ++k) {
+    ParameterEstimate e;
+    e.std = std::sqrt(std::max(0.0, C(k, k)));
+    report->parameters.push_back(e);
+  }
+  // Five independent residuals per pose (three tip components, two axis tilts).
+  const double dof = 5.0 * static_cast<double>(r.poses.size()) - static_cast<double>(n);
+  report->noise_factor = dof > 0.0 ? chi2 / dof : 0.0;
+}
+
+// What OCT measures of the true tool pose X: the tip with isotropic Gaussian noise of RMS
+// magnitude noise_position, the axis tilted by noise of RMS noise_axis (two perpendicular
+// components of σ = noise_axis / √2).
+void MeasureByOct(const RigidTransform& X, const SimulationOptions& o, std::mt19937_64& rng,
+                  PoseMeasurement* m) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  const double sigma_p = o.noise_position / std::sqrt(3.0);
+  m->p_M_tip = X.translation() + sigma_p * Eigen::Vector3d(n(rng), n(rng), n(rng));
+  const Eigen::Vector3d z = X.rotation().col(2);
+  const Eigen::Vector3d e1 = z.unitOrthogonal(), e2 = z.cross(e1);
+  const double sigma_a = o.noise_axis / std::sqrt(2.0);
+  m->z_M_tool = (z + sigma_a * n(rng) * e1 + sigma_a * n(rng) * e2).normalized();
+}
+
 }  // namespace
 
 ErrorStatistics EvaluateCalibration(const CalibratedArm& arm,
@@ -186,7 +241,7 @@ CalibrationReport Calibrate(const RobotDescription& robot, const Calibration& st
   report.nominal_calibration_set = EvaluateCalibration(start_arm, measurements, false);
   report.nominal_validation_set = EvaluateCalibration(start_arm, measurements, true);
 
-  // Observability at the start: the column-scaled Jacobian, factored with column pivoting.
+  // Observability at the start: the Jacobian with each column scaled to unit norm.
   Residuals all(robot, initial, poses, mode_parameters, options.axis_weight);
   Eigen::VectorXd x0(mode_parameters.size());
   for (std::size_t k = 0; k < mode_parameters.size(); ++k)
@@ -201,14 +256,37 @@ CalibrationReport Calibrate(const RobotDescription& robot, const Calibration& st
   for (Eigen::Index k = 0; k < svd.singularValues().size(); ++k) {
     report.singular_values.push_back(svd.singularValues()[k]);
   }
-  Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(J);
-  qr.setThreshold(options.rank_tolerance);
-  const Eigen::Index rank = qr.rank();
-  std::vector<int> free;
-  std::vector<bool> is_free(mode_parameters.size(), false);
-  for (Eigen::Index k = 0; k < rank; ++k) is_free[qr.colsPermutation().indices()[k]] = true;
+  // Which parameters to estimate: the columns in a fixed order of preference, each kept when
+  // it adds a direction the kept ones do not span (its component orthogonal to them, a sine,
+  // above the tolerance). CT first, since it changes with every docking; then the links from
+  // the base to the tool. A redundant group thus always gives up the same member (d1 to the CT's
+  // height, say), so the same campaign always reports the same fixed parameters.
+  std::vector<Eigen::Index> order;
   for (std::size_t k = 0; k < mode_parameters.size(); ++k) {
-    if (is_free[k] && scale[static_cast<Eigen::Index>(k)] > 0.0) {
+    if (mode_parameters[k] >= DhParameters::kSize) order.push_back(static_cast<Eigen::Index>(k));
+  }
+  for (std::size_t k = 0; k < mode_parameters.size(); ++k) {
+    if (mode_parameters[k] < DhParameters::kSize) order.push_back(static_cast<Eigen::Index>(k));
+  }
+  // A column of rounding-error size (θ4's offset with the tip on the roll axis: it moves
+  // nothing) is no direction at all; scaled to unit norm it would look like a new one.
+  const double negligible = options.rank_tolerance * scale.maxCoeff();
+  std::vector<bool> is_free(mode_parameters.size(), false);
+  Eigen::MatrixXd basis(J.rows(), 0);
+  for (const Eigen::Index c : order) {
+    if (!(scale[c] > negligible)) continue;
+    Eigen::VectorXd v = J.col(c);
+    for (int pass = 0; pass < 2; ++pass) v -= basis * (basis.transpose() * v);  // re-orthogonalized
+    const double sine = v.norm();
+    if (sine > options.rank_tolerance) {
+      basis.conservativeResize(Eigen::NoChange, basis.cols() + 1);
+      basis.col(basis.cols() - 1) = v / sine;
+      is_free[static_cast<std::size_t>(c)] = true;
+    }
+  }
+  std::vector<int> free;
+  for (std::size_t k = 0; k < mode_parameters.size(); ++k) {
+    if (is_free[k]) {
       free.push_back(mode_parameters[k]);
       report.estimated_parameters.push_back(CalibrationParameterName(mode_parameters[k]));
     } else {
@@ -227,6 +305,23 @@ CalibrationReport Calibrate(const RobotDescription& robot, const Calibration& st
   lm.minimize(x);
   report.evaluations = residuals.evaluations;
   report.calibration = WithGamma(initial, residuals.Full(x));
+  EstimateUncertainty(residuals, x, options, &report);
+  {
+    const Gamma start_gamma = GammaOf(start), solution = GammaOf(report.calibration);
+    std::vector<double> std_of(kNumCalibrationParameters, 0.0);
+    for (std::size_t k = 0; k < free.size(); ++k) std_of[free[k]] = report.parameters[k].std;
+    report.parameters.clear();
+    for (const int i : mode_parameters) {
+      ParameterEstimate e;
+      e.name = CalibrationParameterName(i);
+      e.value = solution[i];
+      e.start = start_gamma[i];
+      e.std = std_of[i];
+      e.estimated = std::find(free.begin(), free.end(), i) != free.end();
+      e.angle = i < DhParameters::kSize ? DhParameters::IsAngle(i) : i >= DhParameters::kSize + 3;
+      report.parameters.push_back(e);
+    }
+  }
   report.calibration.mode = std::string(ToString(options.mode));
   const CalibratedArm arm(robot, report.calibration);
   report.calibration_set = EvaluateCalibration(arm, measurements, false);
@@ -289,17 +384,40 @@ std::vector<PoseMeasurement> SimulatePoses(const RobotDescription& robot, const 
         limits.lower[kTheta1] + u(rng) * (limits.upper[kTheta1] - limits.lower[kTheta1]), theta2,
         o.d3_min + u(rng) * (o.d3_max - o.d3_min), -M_PI + u(rng) * 2.0 * M_PI);
     m.stage = arm.stage_home();
-    const RigidTransform X = arm.ToolPoseInM(m.q, m.stage);
-    const double sigma_p = o.noise_position / std::sqrt(3.0);
-    m.p_M_tip = X.translation() + sigma_p * Eigen::Vector3d(n(rng), n(rng), n(rng));
-    // A tilt of RMS noise_axis: two perpendicular components of σ = noise_axis / √2.
-    const Eigen::Vector3d z = X.rotation().col(2);
-    const Eigen::Vector3d e1 = z.unitOrthogonal(), e2 = z.cross(e1);
-    const double sigma_a = o.noise_axis / std::sqrt(2.0);
-    m.z_M_tool = (z + sigma_a * n(rng) * e1 + sigma_a * n(rng) * e2).normalized();
+    MeasureByOct(arm.ToolPoseInM(m.q, m.stage), o, rng, &m);
     measurements.push_back(m);
   }
   return measurements;
+}
+
+std::vector<PoseMeasurement> SimulatePrecision(const RobotDescription& robot,
+                                               const Calibration& truth, const SimulationOptions& o,
+                                               int repeats, bool tool_exchange,
+                                               std::uint64_t seed) {
+  if (repeats < 1) throw std::invalid_argument("precision: at least one repeat is needed");
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> n(0.0, 1.0);
+  SimulationOptions poses_only = o;
+  poses_only.validation_poses = 0;
+  const std::uint64_t pose_seed = rng();
+  // The commanded poses, the same for every repeat.
+  const std::vector<PoseMeasurement> commanded = SimulatePoses(robot, truth, poses_only, pose_seed);
+  std::vector<PoseMeasurement> out;
+  for (int r = 0; r < repeats; ++r) {
+    Calibration mounted = truth;
+    if (tool_exchange) {
+      DhParameters::Vector& eta = mounted.eta.eta;
+      const int l4 = DhParameters::kLinkStart[3];
+      for (const int k : {0, 2, 4}) eta[l4 + k] += o.errors.mount_offset * n(rng);  // d4 b4 a4
+      for (const int k : {1, 3, 5}) eta[l4 + k] += o.errors.mount_tilt * n(rng);    // θ4 β4 α4
+    }
+    const CalibratedArm arm(robot, mounted);
+    for (PoseMeasurement m : commanded) {
+      MeasureByOct(arm.ToolPoseInM(m.q, m.stage), o, rng, &m);
+      out.push_back(m);
+    }
+  }
+  return out;
 }
 
 AssemblyErrors LoadAssemblyErrors(const std::filesystem::path& file) {
@@ -307,7 +425,7 @@ AssemblyErrors LoadAssemblyErrors(const std::filesystem::path& file) {
   const YamlField root = reader.root();
   AssemblyErrors e;
   if (root.ExpectMap({"joint_offset", "insertion_offset", "axis_misalignment", "link_offset",
-                      "tool_offset", "ct_position", "ct_angle"})) {
+                      "tool_offset", "ct_position", "ct_angle", "mount_offset", "mount_tilt"})) {
     const auto read = [&](const char* key, const Dimension& dimension, double* value) {
       if (const std::optional<double> v = root.OptionalQuantity(key, dimension)) {
         // NaN: already reported (a wrong unit); only a real negative value is new here.
@@ -322,6 +440,8 @@ AssemblyErrors LoadAssemblyErrors(const std::filesystem::path& file) {
     read("tool_offset", dim::kLength, &e.tool_offset);
     read("ct_position", dim::kLength, &e.ct_position);
     read("ct_angle", dim::kAngle, &e.ct_angle);
+    read("mount_offset", dim::kLength, &e.mount_offset);
+    read("mount_tilt", dim::kAngle, &e.mount_tilt);
   }
   reader.ThrowIfErrors();
   return e;

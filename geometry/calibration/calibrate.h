@@ -30,10 +30,26 @@ struct CalibrationOptions {
   /// Weight of the axis residual (a unit-vector difference) against the position residual:
   /// the paper's error vector [Δp; w·Δz] [m].
   double axis_weight = 10e-3;
-  /// A parameter direction is unobservable when its singular value of the column-scaled
-  /// Jacobian is below this fraction of the largest.
+  /// A parameter is unobservable when its column of the column-scaled Jacobian lies within
+  /// this sine of the span of the parameters kept before it (its effect is, to this fraction,
+  /// what those parameters can do already).
   double rank_tolerance = 1e-6;
   int max_evaluations = 400;
+  /// The measurement noise assumed for the parameters' standard deviations: RMS magnitude of
+  /// the OCT tip error [m] and RMS tilt of the measured axis [rad] (paper: 15 µm, 0.035°).
+  double noise_position = 15e-6;
+  double noise_axis = 0.035 * M_PI / 180.0;
+};
+
+/// One calibration parameter after the fit: its value and its standard deviation under the
+/// assumed measurement noise (SI: m or rad; 0 for a parameter held fixed).
+struct ParameterEstimate {
+  std::string name;
+  double value = 0.0;
+  double start = 0.0;  ///< the value the fit started from (nominal, or the base calibration)
+  double std = 0.0;
+  bool estimated = false;
+  bool angle = false;
 };
 
 /// Position and orientation errors of a model against measurements: RMS, max and standard
@@ -57,6 +73,12 @@ struct CalibrationReport {
   std::vector<std::string> estimated_parameters;
   std::vector<std::string> fixed_parameters;  ///< unobservable here: kept at the start value
   std::vector<double> singular_values;        ///< of the column-scaled Jacobian, descending
+  /// Every parameter of the mode, in γ's order, with its standard deviation.
+  std::vector<ParameterEstimate> parameters;
+  /// The weighted residual square sum per degree of freedom at the solution under the assumed
+  /// noise: near 1 when the model fits down to the noise; well above 1 means more noise than
+  /// assumed or an error the model cannot represent (the standard deviations are then optimistic).
+  double noise_factor = 0.0;
   int evaluations = 0;
 };
 
@@ -64,8 +86,11 @@ struct CalibrationReport {
 /// of `start` (for ct and ct+fk, its X_MB first replaced by the rigid fit of the model's tips
 /// to the measured ones, so no CT guess is needed), minimizing the paper's error vector over the
 /// calibration set. Observability first: the Jacobian at the start, each column scaled to unit
-/// norm, is factored with column pivoting; parameters beyond its numerical rank are fixed at their
-/// start value and reported.
+/// norm, is orthogonalized column by column in a fixed order (CT, then the links from the base);
+/// a parameter whose column adds no new direction is fixed at its start value and reported. The
+/// estimated parameters' covariance is that of the least-squares estimator under the assumed noise,
+/// (JᵀJ)⁻¹ JᵀΣJ (JᵀJ)⁻¹ with Σ the residuals' covariance (isotropic tip noise; axis noise
+/// perpendicular to the axis only), at the solution.
 /// @throws std::invalid_argument when the calibration set is empty, or (mode tool) has fewer
 ///         than 5 poses (the message says how many are needed).
 [[nodiscard]] CalibrationReport Calibrate(const RobotDescription& robot, const Calibration& start,
@@ -81,11 +106,16 @@ struct AssemblyErrors {
   double tool_offset = 0.3e-3;                    ///< link 4's a4, b4, d4 [m]
   double ct_position = 1e-3;                      ///< [m]
   double ct_angle = 1.0 * M_PI / 180.0;           ///< [rad]
+  /// How differently a tool sits each time it is mounted (the tool-exchange error): link 4's
+  /// d4, b4, a4 [m] and its θ4 offset, β4, α4 [rad] change by these at every exchange.
+  double mount_offset = 0.05e-3;
+  double mount_tilt = 0.1 * M_PI / 180.0;
 };
 
 /// Reads assembly errors from YAML (every key optional, each a quantity with its unit:
-/// joint_offset, axis_misalignment, ct_angle (angles); insertion_offset, link_offset,
-/// tool_offset, ct_position (lengths)); keys left out keep AssemblyErrors' defaults.
+/// joint_offset, axis_misalignment, ct_angle, mount_tilt (angles); insertion_offset,
+/// link_offset, tool_offset, ct_position, mount_offset (lengths)); keys left out keep
+/// AssemblyErrors' defaults.
 /// @throws SchemaError naming file, line and field.
 [[nodiscard]] AssemblyErrors LoadAssemblyErrors(const std::filesystem::path& file);
 
@@ -116,5 +146,16 @@ struct Simulation {
                                                          const Calibration& truth,
                                                          const SimulationOptions& options,
                                                          std::uint64_t seed);
+
+/// Precision measurements (paper, Precision evaluation): each of `options`' calibration poses
+/// commanded `repeats` times and measured with fresh OCT noise, all in the calibration set, every
+/// measurement of a pose under its pose_id. With `tool_exchange`, the tool is removed and
+/// mounted again before each measurement: link 4 of `truth` changes by `mount`'s mount_offset
+/// and mount_tilt (drawn anew per exchange). Deterministic per seed.
+[[nodiscard]] std::vector<PoseMeasurement> SimulatePrecision(const RobotDescription& robot,
+                                                             const Calibration& truth,
+                                                             const SimulationOptions& options,
+                                                             int repeats, bool tool_exchange,
+                                                             std::uint64_t seed);
 
 }  // namespace sclera

@@ -138,6 +138,73 @@ TEST_F(CalibrateTest, DirectionsTheCampaignCannotSeeAreFoundAndFixed) {
   EXPECT_LT(fixed.singular_values.back(), 1e-6 * fixed.singular_values.front());
 }
 
+TEST_F(CalibrateTest, ObservableParametersAreRecoveredWithinThreeSigma) {
+  // Truth with assembly errors of the paper's scale in every parameter the campaign can
+  // identify, and none in those it fixes (which an identifiable one would otherwise absorb, so
+  // that only the model, not each parameter, could match the truth). Each estimate's error
+  // against the truth, in units of its reported standard deviation, must behave like a
+  // standard normal draw: within 3σ nearly always, and of RMS near 1 (the σ is neither
+  // optimistic nor needlessly pessimistic).
+  std::vector<double> z;
+  int outside = 0;
+  for (std::uint64_t seed = 21; seed < 33; ++seed) {
+    SimulationOptions o;
+    o.seed = seed;
+    const Simulation all = SimulateMeasurements(robot_, nominal_, o);
+    const CalibrationReport first =
+        Calibrate(robot_, nominal_, all.measurements, CalibrationOptions{});
+    std::vector<double> truth_gamma(kNumCalibrationParameters);
+    Calibration truth = all.truth;
+    CtParameters t = CtFromTransform(truth.X_MB);
+    const CtParameters t_nominal = CtFromTransform(nominal_.X_MB);
+    for (const ParameterEstimate& p : first.parameters) {
+      if (p.estimated) continue;
+      for (int i = 0; i < kNumCalibrationParameters; ++i) {
+        if (CalibrationParameterName(i) != p.name) continue;
+        if (i < DhParameters::kSize) {
+          truth.eta.eta[i] = nominal_.eta.eta[i];
+        } else {
+          t[i - DhParameters::kSize] = t_nominal[i - DhParameters::kSize];
+        }
+      }
+    }
+    truth.X_MB = TransformFromCt(t);
+    for (int i = 0; i < kNumCalibrationParameters; ++i) {
+      truth_gamma[i] = i < DhParameters::kSize ? truth.eta.eta[i] : t[i - DhParameters::kSize];
+    }
+    const std::vector<PoseMeasurement> m = SimulatePoses(robot_, truth, o, seed * 7 + 1);
+    const CalibrationReport r = Calibrate(robot_, nominal_, m, CalibrationOptions{});
+    ASSERT_EQ(r.parameters.size(), static_cast<std::size_t>(kNumCalibrationParameters));
+    // A redundant group always gives up the same member, whatever the errors.
+    EXPECT_EQ(r.fixed_parameters, first.fixed_parameters) << seed;
+    // The noise the fit sees is the noise the simulation made.
+    EXPECT_NEAR(r.noise_factor, 1.0, 0.35) << seed;
+    for (int i = 0; i < kNumCalibrationParameters; ++i) {
+      const ParameterEstimate& p = r.parameters[i];
+      EXPECT_EQ(p.name, CalibrationParameterName(i));
+      if (!p.estimated) {
+        EXPECT_EQ(p.std, 0.0);
+        EXPECT_NEAR(p.value, truth_gamma[i], 1e-12) << p.name;
+        continue;
+      }
+      ASSERT_GT(p.std, 0.0) << p.name;
+      const double zi = (p.value - truth_gamma[i]) / p.std;
+      z.push_back(zi);
+      if (std::abs(zi) > 3.0) ++outside;
+    }
+  }
+  ASSERT_GT(z.size(), 150u);
+  double sum2 = 0.0;
+  for (const double v : z) sum2 += v * v;
+  const double rms = std::sqrt(sum2 / static_cast<double>(z.size()));
+  // A standard normal leaves 0.27 % beyond 3σ; allow 2 %.
+  EXPECT_LE(outside, static_cast<int>(0.02 * static_cast<double>(z.size()))) << outside;
+  EXPECT_GT(rms, 0.75);
+  EXPECT_LT(rms, 1.25);
+  RecordProperty("normalized_error_rms", std::to_string(rms));
+  RecordProperty("beyond_3_sigma", std::to_string(outside) + " of " + std::to_string(z.size()));
+}
+
 TEST_F(CalibrateTest, AssemblyErrorFileKeepsDefaultsAndChecksUnits) {
   const std::filesystem::path dir = test::TempDir("assembly_errors");
   {

@@ -406,6 +406,19 @@ TEST(Cli, CalibrateFromSimulatedMeasurementsReportsThePapersTables) {
   EXPECT_GT(j["nominal"]["validation"]["position_rms_mm"].get<double>(), 0.25);
   EXPECT_FALSE(j["fixed_parameters"].empty());
   EXPECT_EQ(j["singular_values"].size(), 24u);
+  // Every parameter with its uncertainty; the fixed ones kept at the start.
+  ASSERT_EQ(j["parameters"].size(), 24u);
+  int estimated = 0;
+  for (const Json& p : j["parameters"]) {
+    if (p["estimated"].get<bool>()) {
+      ++estimated;
+      EXPECT_GT(p["std"].get<double>(), 0.0) << p["name"];
+    } else {
+      EXPECT_EQ(p["value"].get<double>(), p["start"].get<double>()) << p["name"];
+    }
+  }
+  EXPECT_EQ(estimated + static_cast<int>(j["fixed_parameters"].size()), 24);
+  EXPECT_NEAR(j["noise_factor"].get<double>(), 1.0, 0.4);
   // The file written is a calibration every command accepts.
   const Outcome fk = RunSclera("fk --joints -20,15,5,0 --calibration " +
                                (dir / "calib.yaml").string() + " --json");
@@ -430,6 +443,43 @@ TEST(Cli, CalibrateFromSimulatedMeasurementsReportsThePapersTables) {
   const Outcome tool = RunSclera("calibrate --measurements " + csv + " --mode tool --out x.yaml");
   EXPECT_EQ(tool.exit_code, 2);
   EXPECT_THAT(tool.err, HasSubstr("--base"));
+}
+
+TEST(Cli, PrecisionReportsRepeatabilityAndToolExchangeError) {
+  const std::filesystem::path dir = test::TempDir("cli_precision");
+  const std::string rep = (dir / "repeat.csv").string(), ex = (dir / "exchange.csv").string();
+  ASSERT_EQ(RunSclera("calibrate simulate --poses 5 --repeat 15 --seed 2 --out " + rep).exit_code,
+            0);
+  ASSERT_EQ(
+      RunSclera("calibrate simulate --poses 5 --repeat 17 --tool-exchange --seed 2 --out " + ex)
+          .exit_code,
+      0);
+  const Outcome r = RunSclera("precision --measurements " + rep + " --json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const Json jr = Json::parse(r.out);
+  EXPECT_EQ(jr["kind"], "repeatability");
+  EXPECT_EQ(jr["poses"], 5);
+  EXPECT_EQ(jr["measurements"], 75);
+  // Repeated commands: only the OCT noise (15 um, 0.035 deg by default).
+  EXPECT_NEAR(jr["position_rms_mm"].get<double>(), 0.015, 0.004);
+  const Outcome e = RunSclera("precision --measurements " + ex + " --kind tool-exchange --json");
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  const Json je = Json::parse(e.out);
+  EXPECT_EQ(je["kind"], "tool-exchange");
+  EXPECT_EQ(je["measurements"], 85);
+  // Remounting moves the tip by the mount errors (0.05 mm per offset, 0.1 deg per tilt by
+  // default): several times the noise.
+  EXPECT_GT(je["position_rms_mm"].get<double>(), 3.0 * jr["position_rms_mm"].get<double>());
+  for (const char* key : {"position_max_mm", "position_std_mm", "orientation_rms_deg",
+                          "orientation_max_deg", "orientation_std_deg"}) {
+    EXPECT_TRUE(je.contains(key)) << key;
+  }
+  const Outcome kind = RunSclera("precision --measurements " + ex + " --kind drift");
+  EXPECT_EQ(kind.exit_code, 2);
+  EXPECT_THAT(kind.err, HasSubstr("--kind: 'drift' is not repeatability or tool-exchange"));
+  const Outcome single = RunSclera("calibrate simulate --poses 5 --tool-exchange --out " + ex);
+  EXPECT_EQ(single.exit_code, 2);
+  EXPECT_THAT(single.err, HasSubstr("--repeat"));
 }
 
 TEST(Cli, PhantomRejectsBadOptions) {
