@@ -1,3 +1,5 @@
+include(${CMAKE_CURRENT_SOURCE_DIR}/planning/planning.cmake)
+
 add_library(sclera_engine
   cli/anatomy_commands.cc
   cli/calibration_commands.cc
@@ -11,7 +13,7 @@ add_library(sclera::engine ALIAS sclera_engine)
 target_include_directories(sclera_engine PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_definitions(sclera_engine PRIVATE SCLERA_DATA_DIR="${SCLERA_DATA_DIR}")
 target_link_libraries(sclera_engine
-  PUBLIC sclera::tasks sclera::hw sclera::geometry
+  PUBLIC sclera::planning sclera::tasks sclera::hw sclera::geometry
   PRIVATE CLI11::CLI11 nlohmann_json::nlohmann_json fmt::fmt sclera_warnings)
 
 add_executable(sclera main.cc)

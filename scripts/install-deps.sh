@@ -17,6 +17,7 @@ packages=(
   zlib1g-dev
   libopencv-dev
   liboctomap-dev libfcl-dev libccd-dev libdynamicedt3d-dev
+  libompl-dev coinor-libipopt-dev
   clang-14 libfuzzer-14-dev
   python3-onnx
 )

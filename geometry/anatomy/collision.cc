@@ -85,7 +85,17 @@ int ToolCollisionChecker::Pieces(const Capsule& c, const RigidTransform& X_MT,
     return 1;
   }
   const double s = std::sqrt(disc);
-  const double t0 = std::max(0.0, (-B - s) / (2.0 * A)), t1 = std::min(1.0, (-B + s) / (2.0 * A));
+  double t0 = (-B - s) / (2.0 * A), t1 = (-B + s) / (2.0 * A);
+  if (port_->exempt_outside) {
+    // Everything proximal of the ball along the axis is outside the eye.
+    if (c.a_T.z() <= c.b_T.z()) {
+      t0 = -std::numeric_limits<double>::infinity();
+    } else {
+      t1 = std::numeric_limits<double>::infinity();
+    }
+  }
+  t0 = std::max(0.0, t0);
+  t1 = std::min(1.0, t1);
   if (t0 >= t1) {
     ends[0][0] = a;
     ends[0][1] = b;
@@ -231,6 +241,25 @@ ToolCollisionChecker::SegmentSearch ToolCollisionChecker::Least(const RigidTrans
 double ToolCollisionChecker::MarginDistance(const RigidTransform& X_MT, Tissue* nearest) const {
   const SegmentSearch s = Least(X_MT, obstacles_, true, nullptr, nullptr, nullptr, true);
   if (nearest != nullptr) *nearest = s.label;
+  return s.value;
+}
+
+double ToolCollisionChecker::MarginDistance(const RigidTransform& X_MT, Tissue* nearest,
+                                            LabelClearance* least) const {
+  int part = -1;
+  Eigen::Vector3d point = Eigen::Vector3d::Zero(), gradient = Eigen::Vector3d::Zero();
+  const SegmentSearch s = Least(X_MT, obstacles_, true, &part, &point, &gradient, true);
+  if (nearest != nullptr) *nearest = s.label;
+  if (least != nullptr) {
+    *least = LabelClearance{};
+    if (std::isfinite(s.value)) {
+      least->clearance = s.value;
+      least->tool_point_M = point;
+      least->gradient_M = gradient;
+      least->tissue_point_M = point - (s.value + model_.margin(s.label) + s.radius) * gradient;
+      least->part = part;
+    }
+  }
   return s.value;
 }
 

@@ -22,6 +22,10 @@ namespace sclera {
 struct IncisionPort {
   Eigen::Vector3d p_M = Eigen::Vector3d::Zero();
   double radius = 0.0;
+  /// The shaft proximal of the port is outside the eye (where the scan often does not reach,
+  /// so its model says unknown): exempt too, whenever the tool line passes through the ball.
+  /// What a tool held through its incision needs; off, only the ball's stretch is exempt.
+  bool exempt_outside = false;
 };
 
 /// Clearance of the tool to one label: min over the tool of (signed distance − the part's
@@ -65,12 +69,19 @@ class ToolCollisionChecker {
   [[nodiscard]] const AnatomyModel& model() const { return model_; }
   [[nodiscard]] const ToolDescription& tool() const { return tool_; }
   [[nodiscard]] TissueSet obstacles() const { return obstacles_; }
+  [[nodiscard]] const std::optional<IncisionPort>& port() const { return port_; }
 
   /// True when every part keeps at least each obstacle label's margin (the port exempting the
   /// shaft). `violated` receives the first label found too close. Early exit; no allocation.
   [[nodiscard]] bool IsValid(const RigidTransform& X_MT, Tissue* violated = nullptr) const;
   /// min over parts and obstacle labels of (clearance − margin) [m]; < 0 when invalid.
   [[nodiscard]] double MarginDistance(const RigidTransform& X_MT, Tissue* nearest = nullptr) const;
+  /// The same with where it is least: `least` receives the tool point (on a part's axis), the
+  /// direction in which moving it increases the distance fastest, the tissue point and the part
+  /// (its `clearance` is the margin distance). What a gradient-based optimizer needs. No
+  /// allocation.
+  [[nodiscard]] double MarginDistance(const RigidTransform& X_MT, Tissue* nearest,
+                                      LabelClearance* least) const;
   /// Batch forms for planners: `valid[k]` / `distance[k]` for `poses[k]` (spans of equal size).
   /// No allocation.
   /// @throws std::invalid_argument when the sizes differ.

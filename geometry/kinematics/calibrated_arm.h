@@ -61,6 +61,7 @@ class CalibratedArm {
   CalibratedArm(const RobotDescription& robot, const Calibration& calibration);
 
   [[nodiscard]] const DhChain& chain() const { return chain_; }
+  [[nodiscard]] const RobotDescription& robot() const { return robot_; }
   [[nodiscard]] const RigidTransform& X_MB() const { return X_MB_; }
   [[nodiscard]] const JointLimits& limits() const { return limits_; }
   [[nodiscard]] const ArmDescription& arm() const { return arm_; }

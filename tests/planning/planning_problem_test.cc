@@ -1,0 +1,120 @@
+#include "engine/planning/planning_problem.h"
+
+#include <cmath>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "tests/support/planning_scenes.h"
+
+namespace sclera {
+namespace {
+
+constexpr double kMm = 1e-3, kUm = 1e-6;
+
+TEST(PlanningProblem, TheSceneHasRoomAndTheNominalArmKeepsItsRcm) {
+  const auto scene = test::MakeAnteriorScene();
+  const PlanningProblem problem = scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero());
+  std::mt19937_64 rng(1);
+  int valid = 0;
+  for (int k = 0; k < 200; ++k) {
+    const std::optional<Configuration> x = test::RandomValidConfiguration(problem, rng, 200);
+    if (!x) continue;
+    ++valid;
+    // The nominal spherical mechanism: every tool line passes through the RCM, the incision.
+    EXPECT_LT(problem.RcmError(*x), 1e-9);
+    // The tip is in the aqueous.
+    EXPECT_EQ(scene->model->LabelAt(problem.ToolPose(*x).translation()), Tissue::kAqueous);
+  }
+  RecordProperty("valid_of_200", valid);
+  EXPECT_GT(valid, 150);
+}
+
+TEST(PlanningProblem, JacobiansMatchFiniteDifferences) {
+  test::SceneOptions o;
+  o.assembly_error_seed = 3;  // tool lines that miss the incision: a non-zero RCM residual
+  const auto scene = test::MakeAnteriorScene(o);
+  const PlanningProblem problem =
+      scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero(), 1.0, true);
+  std::mt19937_64 rng(2);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int trial = 0; trial < 20; ++trial) {
+    Configuration x = problem.start();
+    x[kTheta1] = -0.6 + 0.5 * u(rng);
+    x[kTheta2] = 0.4 * u(rng);
+    x[kD3] = 5 * kMm + 3 * kMm * u(rng);
+    x[kTheta4] = 2.0 * u(rng);
+    for (int k = 0; k < kStageDofs; ++k) x[kArmDofs + k] += 0.5 * kMm * u(rng);
+    Eigen::Matrix<double, 3, Eigen::Dynamic> J;
+    (void)problem.RcmResidual(x, &J);
+    const Eigen::Matrix<double, 3, Eigen::Dynamic> Jt = problem.TipJacobian(x);
+    const Eigen::Vector3d p_T(0.01 * kMm, -0.02 * kMm, -3 * kMm);  // off the axis
+    const Eigen::Matrix<double, 3, Eigen::Dynamic> Jp = problem.PointJacobian(x, p_T);
+    const Eigen::Matrix<double, 3, Eigen::Dynamic> Ja =
+        problem.PointJacobian(x, Eigen::Vector3d(0, 0, -2 * kMm));
+    for (int i = 0; i < problem.dofs(); ++i) {
+      const double h = 1e-6;
+      Configuration a = x, b = x;
+      a[i] += h;
+      b[i] -= h;
+      const Eigen::Vector3d fd_r =
+          (problem.RcmResidual(a, nullptr) - problem.RcmResidual(b, nullptr)) / (2 * h);
+      EXPECT_LT((J.col(i) - fd_r).norm(), 1e-6 * (1.0 + fd_r.norm())) << i;
+      const Eigen::Vector3d fd_t =
+          (problem.ToolPose(a).translation() - problem.ToolPose(b).translation()) / (2 * h);
+      EXPECT_LT((Jt.col(i) - fd_t).norm(), 1e-6 * (1.0 + fd_t.norm())) << i;
+      const Eigen::Vector3d fd_p =
+          (problem.ToolPose(a) * p_T - problem.ToolPose(b) * p_T) / (2 * h);
+      EXPECT_LT((Jp.col(i) - fd_p).norm(), 1e-6 * (1.0 + fd_p.norm())) << i;
+      const Eigen::Vector3d q_T(0, 0, -2 * kMm);
+      const Eigen::Vector3d fd_a =
+          (problem.ToolPose(a) * q_T - problem.ToolPose(b) * q_T) / (2 * h);
+      EXPECT_LT((Ja.col(i) - fd_a).norm(), 1e-6 * (1.0 + fd_a.norm())) << i;
+    }
+  }
+}
+
+TEST(PlanningProblem, MarginGradientPredictsTheChangeOfClearance) {
+  const auto scene = test::MakeAnteriorScene();
+  const PlanningProblem problem = scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero());
+  std::mt19937_64 rng(4);
+  int checked = 0;
+  for (int k = 0; k < 60; ++k) {
+    const std::optional<Configuration> x = test::RandomValidConfiguration(problem, rng, 500);
+    if (!x) continue;
+    Eigen::VectorXd g;
+    const double d0 = problem.MarginDistance(*x, nullptr, &g);
+    // A small step along the gradient: the distance changes by |g|² step to first order.
+    const double step = 2e-5 / std::max(g.norm(), 1e-9);
+    const Configuration y = *x + step * g;
+    const double d1 = problem.MarginDistance(y);
+    const double predicted = step * g.squaredNorm();
+    EXPECT_NEAR(d1 - d0, predicted, 0.2 * predicted + 0.5 * kUm) << k;
+    ++checked;
+  }
+  EXPECT_GT(checked, 40);
+}
+
+TEST(PlanningProblem, ChecksNameWhatIsBroken) {
+  const auto scene = test::MakeAnteriorScene();
+  const PlanningProblem problem = scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero());
+  Configuration x(4);
+  x << -0.3, 0.2, 4 * kMm, 0.0;
+  Configuration beyond = x;
+  beyond[kTheta1] = 0.2;  // θ1 ≤ 0
+  int joint = -1;
+  EXPECT_EQ(problem.Check(beyond, nullptr, &joint), PlanningProblem::Violation::kJointLimit);
+  EXPECT_EQ(joint, kTheta1);
+  Configuration deep = x;
+  deep[kD3] = 20 * kMm;  // through the iris
+  Tissue label = Tissue::kAir;
+  EXPECT_EQ(problem.Check(deep, &label), PlanningProblem::Violation::kClearance);
+  Configuration nan = x;
+  nan[0] = std::nan("");
+  EXPECT_EQ(problem.Check(nan), PlanningProblem::Violation::kNotFinite);
+  EXPECT_THROW((void)scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero(), 0.0),
+               std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace sclera

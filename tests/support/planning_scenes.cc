@@ -1,0 +1,157 @@
+#include "tests/support/planning_scenes.h"
+
+#include <cmath>
+#include <limits>
+
+#include "geometry/calibration/calibrate.h"
+#include "tests/support/test_data.h"
+
+namespace sclera::test {
+namespace {
+
+constexpr double kMm = 1e-3;
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// Posts rise from the iris to this far below the endothelium (a slit of aqueous the model
+// needs between two surfaces): for the tool, a wall.
+constexpr double kPostGap = 0.02 * kMm;
+
+bool InPost(const std::vector<Post>& posts, double x, double y) {
+  for (const Post& p : posts) {
+    if (std::hypot(x - p.x, y - p.y) <= p.radius) return true;
+  }
+  return false;
+}
+
+}  // namespace
+
+double PlanningScene::CorneaAnterior(double x, double y) {
+  const double r2 = x * x + y * y;
+  return 0.6 * kMm + r2 / (2.0 * 7.8 * kMm);
+}
+
+double PlanningScene::CorneaPosterior(double x, double y) {
+  return CorneaAnterior(x, y) + 0.55 * kMm;
+}
+
+double PlanningScene::IrisAnterior(double x, double y) {
+  const double r = std::hypot(x, y);
+  if (r < 2.5 * kMm) return kNaN;
+  // 3.4 mm deep at the pupil's edge, rising 0.12 mm per mm toward the periphery: the chamber
+  // narrows to a wedge near the incision.
+  return 3.4 * kMm - 0.12 * (r - 2.5 * kMm);
+}
+
+PlanningProblem PlanningScene::Problem(const Configuration& start, const Eigen::Vector3d& goal,
+                                       double rcm_bound, bool stage_dofs) const {
+  GoalSpec g;
+  g.p_M_tip = goal;
+  Configuration s = start;
+  if (stage_dofs && s.size() == kArmDofs) {
+    s.conservativeResize(kArmDofs + kStageDofs);
+    s.tail<kStageDofs>() = arm->stage_home();
+  }
+  return PlanningProblem(*arm, *checker, p_M_incision, rcm_bound, s, g, stage_dofs);
+}
+
+std::unique_ptr<PlanningScene> MakeAnteriorScene(const SceneOptions& options) {
+  auto scene = std::make_unique<PlanningScene>();
+  scene->options = options;
+  scene->robot = LoadRobotDescription(Iriss2RobotFile());
+
+  // The incision: mid-thickness of the cornea at `incision_radius` on the −x side.
+  const double xi = -options.incision_radius;
+  scene->p_M_incision = Eigen::Vector3d(
+      xi, 0.0,
+      0.5 * (PlanningScene::CorneaAnterior(xi, 0) + PlanningScene::CorneaPosterior(xi, 0)));
+  // The arm docked with its RCM on the incision and the tool at rest pointing into the eye,
+  // toward the pupil and down: z_B along u0. Joint 1 turns about z_B over 70°, so the base is
+  // turned about u0 to centre those sectors on the chamber's lateral extent.
+  const Eigen::Vector3d u0 = Eigen::Vector3d(1.0, 0.0, 0.15).normalized();
+  const Eigen::Matrix3d R_align =
+      Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), u0).toRotationMatrix();
+  const Eigen::Matrix3d R_MB = Eigen::AngleAxisd(0.6, u0).toRotationMatrix() * R_align;
+  Calibration nominal =
+      Calibration::Nominal(scene->robot, "left", RigidTransform(R_MB, scene->p_M_incision));
+  if (options.assembly_error_seed) {
+    SimulationOptions o;
+    o.seed = *options.assembly_error_seed;
+    o.calibration_poses = 0;
+    o.validation_poses = 0;
+    // Link errors only: the CT (the docking) is where the incision is, by construction.
+    o.errors.ct_position = 0.0;
+    o.errors.ct_angle = 0.0;
+    nominal = SimulateMeasurements(scene->robot, nominal, o).truth;
+  }
+  scene->calibration = nominal;
+  scene->arm = std::make_unique<CalibratedArm>(scene->robot, scene->calibration);
+
+  // The anatomy, surfaces sampled on the grid.
+  GeometricScan scan;
+  scan.grid = LateralGrid{281, 281, -7.0 * kMm, -7.0 * kMm, 0.05 * kMm, 0.05 * kMm};
+  scan.in_view.assign(scan.grid.size(), true);
+  scan.bottom.assign(scan.grid.size(), static_cast<float>(6.0 * kMm));
+  GeometricSurface ca{"cornea_anterior", std::vector<float>(scan.grid.size())};
+  GeometricSurface cp{"cornea_posterior", std::vector<float>(scan.grid.size())};
+  GeometricSurface ia{"iris_anterior", std::vector<float>(scan.grid.size())};
+  GeometricSurface la{"lens_anterior", std::vector<float>(scan.grid.size())};
+  for (std::int64_t j = 0; j < scan.grid.ny; ++j) {
+    for (std::int64_t i = 0; i < scan.grid.nx; ++i) {
+      const double x = scan.grid.X(i), y = scan.grid.Y(j);
+      const std::int64_t n = scan.grid.Index(i, j);
+      ca.z[n] = static_cast<float>(PlanningScene::CorneaAnterior(x, y));
+      cp.z[n] = static_cast<float>(PlanningScene::CorneaPosterior(x, y));
+      double iris = PlanningScene::IrisAnterior(x, y);
+      if (InPost(options.posts, x, y)) iris = PlanningScene::CorneaPosterior(x, y) + kPostGap;
+      ia.z[n] = static_cast<float>(iris);
+      const double r2 = x * x + y * y;
+      la.z[n] = std::isfinite(iris) ? std::numeric_limits<float>::quiet_NaN()
+                                    : static_cast<float>(3.5 * kMm + r2 / (2.0 * 10.0 * kMm));
+    }
+  }
+  scan.surfaces = {ca, cp, ia, la};
+  AnatomyOptions anatomy;
+  anatomy.build_octree = false;
+  anatomy.margins[static_cast<int>(Tissue::kCornea)] = options.cornea_margin;
+  anatomy.margins[static_cast<int>(Tissue::kIris)] = options.iris_margin;
+  anatomy.margins[static_cast<int>(Tissue::kCapsule)] = options.capsule_margin;
+  anatomy.margins[static_cast<int>(Tissue::kLens)] = options.capsule_margin;
+  anatomy.margins[static_cast<int>(Tissue::kUnknown)] = options.unknown_margin;
+  scene->model = std::make_unique<AnatomyModel>(scan, EyeKind::kAnterior, anatomy);
+
+  // A straight shaft 30 mm long: the part outside the eye is in air.
+  ToolDescription& t = scene->tool;
+  t.name = "shaft";
+  t.shaft_radius = options.shaft_radius;
+  t.shaft_length = 30 * kMm;
+  ToolPrimitive p;
+  p.name = "shaft";
+  p.shape = PrimitiveShape::kCylinder;
+  p.from_T = Eigen::Vector3d(0, 0, -t.shaft_length);
+  p.to_T = Eigen::Vector3d::Zero();
+  p.radius = p.radius_to = options.shaft_radius;
+  t.parts.push_back(p);
+  // The port: the incision's wound through the cornea's thickness.
+  const IncisionPort port{scene->p_M_incision, 0.8 * kMm, true};
+  scene->checker = std::make_unique<ToolCollisionChecker>(*scene->model, scene->tool, port);
+  return scene;
+}
+
+std::optional<Configuration> RandomValidConfiguration(const PlanningProblem& problem,
+                                                      std::mt19937_64& rng, int tries) {
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const DofLimits& l = problem.limits();
+  for (int k = 0; k < tries; ++k) {
+    Configuration x = problem.start();
+    for (int i = 0; i < kArmDofs; ++i) {
+      double lo = l.lower[i], hi = l.upper[i];
+      if (i == kD3) lo = 1e-3, hi = 9e-3;
+      if (i == kTheta4) lo = -M_PI, hi = M_PI;
+      x[i] = lo + u(rng) * (hi - lo);
+    }
+    if (problem.IsValid(x)) return x;
+  }
+  return std::nullopt;
+}
+
+}  // namespace sclera::test

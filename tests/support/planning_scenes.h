@@ -1,0 +1,73 @@
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <random>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "engine/planning/planning_problem.h"
+#include "geometry/anatomy/anatomy_model.h"
+#include "geometry/anatomy/collision.h"
+#include "geometry/anatomy/tool_description.h"
+#include "geometry/kinematics/calibrated_arm.h"
+#include "geometry/robot/robot_description.h"
+
+namespace sclera::test {
+
+/// A post standing on the iris up to (nearly) the endothelium: an obstacle the tool must go
+/// around. Centre (x, y) in M and radius [m].
+struct Post {
+  double x = 0.0, y = 0.0, radius = 0.0;
+};
+
+/// An analytic anterior segment, truth known by construction (all in M = the grid frame):
+/// corneal dome (apex 0.6 mm deep, radius 7.8 mm, 0.55 mm thick), an iris plane sloping up to
+/// the periphery with a pupil of 2.5 mm radius, the lens' anterior capsule in the pupil, posts
+/// on the iris, over a 14 mm × 14 mm field at 50 µm, depth range 6 mm.
+struct SceneOptions {
+  std::vector<Post> posts;
+  /// Incision on the cornea at this distance from the apex, on the −x side [m].
+  double incision_radius = 5.0e-3;
+  double shaft_radius = 0.15e-3;
+  /// Margins [m]: cornea (endothelium), iris and posts, capsule, unknown.
+  double cornea_margin = 0.1e-3, iris_margin = 0.1e-3, capsule_margin = 0.2e-3,
+         unknown_margin = 0.05e-3;
+  /// When set, the arm's true geometry has assembly errors of the paper's scale (seeded) and
+  /// the calibration is the truth: its tool lines miss the nominal RCM by tenths of a mm.
+  std::optional<std::uint64_t> assembly_error_seed;
+};
+
+/// Everything a planning problem refers to, owned in one place.
+struct PlanningScene {
+  RobotDescription robot;
+  Calibration calibration;
+  std::unique_ptr<CalibratedArm> arm;
+  std::unique_ptr<AnatomyModel> model;
+  ToolDescription tool;
+  std::unique_ptr<ToolCollisionChecker> checker;
+  Eigen::Vector3d p_M_incision = Eigen::Vector3d::Zero();
+  SceneOptions options;
+
+  /// The cornea's depths at lateral (x, y) [m].
+  [[nodiscard]] static double CorneaAnterior(double x, double y);
+  [[nodiscard]] static double CorneaPosterior(double x, double y);
+  [[nodiscard]] static double IrisAnterior(double x, double y);  ///< NaN in the pupil
+  /// A problem in this scene from `start` to a tip goal.
+  [[nodiscard]] PlanningProblem Problem(const Configuration& start, const Eigen::Vector3d& goal,
+                                        double rcm_bound = 50e-6, bool stage_dofs = false) const;
+};
+
+/// Builds the scene (the anatomy without its occupancy tree: the planner needs distances only).
+[[nodiscard]] std::unique_ptr<PlanningScene> MakeAnteriorScene(const SceneOptions& options = {});
+
+/// A configuration whose tip lies in the anterior chamber with every margin kept (the RCM
+/// bound of `problem`), drawn uniformly over the joint limits with d3 in [1, 9] mm; the stage
+/// at the problem's start. Gives up (nullopt) after `tries`.
+[[nodiscard]] std::optional<Configuration> RandomValidConfiguration(const PlanningProblem& problem,
+                                                                    std::mt19937_64& rng,
+                                                                    int tries = 20000);
+
+}  // namespace sclera::test
