@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstdint>
+#include <filesystem>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -62,7 +63,36 @@ struct PathResult {
 /// (a constraint of co-dimension 2 with its exact Jacobian). Goal: the problem's goal
 /// configurations (IK). The solution is simplified (shortcuts, then reduced vertices) and
 /// every edge re-checked continuously.
+///
+/// Search space: OMPL's coordinates are each DOF in seconds of travel at its speed limit, so its
+/// Euclidean metric weighs a DOF by how long it takes to move; d3 is searched from
+/// min(0, start, goals) up (the tip does not leave the eye through the incision unless the
+/// start or goal is outside), and θ4 within π of the start's and the goal's roll. With the
+/// stage planned, the goal configurations are the IK solutions moved onto the RCM (tip held,
+/// stage and joints compensating), and each returned edge is a chord of OMPL's manifold
+/// traversal (every chord checked by CheckMotion). OMPL's random seed and log are
+/// process-global: calls are serialized.
+/// @throws std::invalid_argument for a time budget ≤ 0, a negative simplification budget or
+///         range, or a check resolution outside (0, 1].
 [[nodiscard]] PathResult PlanPath(const PlanningProblem& problem,
                                   const PathPlannerOptions& options = {});
+
+/// How to benchmark OMPL planners on one problem.
+struct PlannerBenchmarkOptions {
+  std::vector<std::string> planners;  ///< names from PlannerNames()
+  int runs = 20;                      ///< runs per planner
+  double time_budget = 1.0;           ///< [s] per run
+  std::string experiment;             ///< the experiment's name in the log
+};
+
+/// Runs each planner `options.runs` times on `problem` with OMPL's Benchmark (the spaces, checks
+/// and goal configurations of PlanPath; simplification on) and writes its log to `log_file`, the
+/// format Planner Arena reads (ompl_benchmark_statistics.py turns it into a database). Writes no
+/// console files (OMPL's saveConsoleOutput is off) and nothing else.
+/// @throws std::invalid_argument for no or unknown planner names, runs < 1, a time budget ≤ 0,
+///         or a problem PlanPath would not plan (its status and message);
+///         std::runtime_error when the log cannot be written.
+void WriteOmplBenchmark(const PlanningProblem& problem, const PlannerBenchmarkOptions& options,
+                        const std::filesystem::path& log_file);
 
 }  // namespace sclera

@@ -11,13 +11,16 @@ find_package(PkgConfig REQUIRED)
 pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
 
 add_library(sclera_planning
+  planning/motion_planner.cc
   planning/path_planner.cc
   planning/planning_problem.cc
   planning/trajectory.cc
+  planning/trajectory_io.cc
   planning/trajectory_optimizer.cc
+  planning/validation.cc
 )
 add_library(sclera::planning ALIAS sclera_planning)
 target_include_directories(sclera_planning PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(sclera_planning
-  PUBLIC sclera::geometry
+  PUBLIC sclera::geometry nlohmann_json::nlohmann_json
   PRIVATE sclera_ompl PkgConfig::IPOPT fmt::fmt Threads::Threads sclera_warnings)

@@ -85,6 +85,23 @@ PlanningProblem PlanningProblem::WithStart(Configuration start) const {
   return p;
 }
 
+PlanningProblem PlanningProblem::WithRcmBound(double rcm_bound) const {
+  if (!(rcm_bound > 0.0) || !std::isfinite(rcm_bound)) {
+    throw std::invalid_argument(fmt::format("planning problem: RCM bound {} m must be > 0",
+                                            rcm_bound));
+  }
+  PlanningProblem p = *this;
+  p.rcm_bound_ = rcm_bound;
+  return p;
+}
+
+PlanningProblem PlanningProblem::Moved(const RigidTransform& X_MnewM) const {
+  PlanningProblem p = *this;
+  p.p_M_incision_ = X_MnewM * p_M_incision_;
+  p.goal_.p_M_tip = X_MnewM * goal_.p_M_tip;
+  return p;
+}
+
 JointVector PlanningProblem::Joints(const Configuration& x) const {
   return JointVector(x.head<kArmDofs>());
 }
@@ -197,28 +214,59 @@ PlanningProblem::Violation PlanningProblem::Check(const Configuration& x, Tissue
   return Violation::kNone;
 }
 
+namespace {
+
+// An upper bound on how far the tool line's distance from a fixed point can change over a
+// straight motion by `delta`: rotations move the line near the eye by at most their angle times
+// a lever of 50 mm (far more than any intraocular distance from the RCM), insertion and stage
+// moves by their length.
+double LineMotionBound(const Eigen::VectorXd& delta) {
+  constexpr double kLever = 0.05;  // [m]
+  double bound = 0.0;
+  for (int i = 0; i < delta.size(); ++i) {
+    const bool length = i == kD3 || i >= kArmDofs;
+    bound += std::abs(delta[i]) * (length ? 1.0 : kLever);
+  }
+  return bound;
+}
+
+}  // namespace
+
 MotionCheck PlanningProblem::CheckMotion(const Configuration& a, const Configuration& b) const {
   MotionCheck result;
-  // The RCM error along the segment, at steps small enough that it cannot jump past the bound
-  // unseen: it changes by at most the tool point's motion, bounded here by the largest joint
-  // step times the arm's reach.
-  const double reach = 0.05;  // [m] a generous bound on |∂p/∂θ| for any tool point of interest
+  // The RCM error along the segment, by bisection on its Lipschitz bound: an interval is proven
+  // when the larger end value plus half the line's possible motion stays within the bound.
   const Eigen::VectorXd delta = b - a;
-  double motion = 0.0;
-  for (int i = 0; i < dofs(); ++i) {
-    const bool length = i == 2 || i >= kArmDofs;
-    motion = std::max(motion, std::abs(delta[i]) * (length ? 1.0 : reach));
-  }
-  const int steps = std::max(1, static_cast<int>(std::ceil(motion / (0.01 * rcm_bound_))));
-  for (int k = 0; k <= steps; ++k) {
-    const double s = static_cast<double>(k) / steps;
-    const Configuration x = a + s * delta;
-    ++result.evaluations;
-    if (RcmError(x) > rcm_bound_) {
+  struct Interval {
+    double s0, s1, e0, e1;
+  };
+  Interval stack[64];
+  int top = 0;
+  stack[top++] = {0.0, 1.0, RcmError(a), RcmError(b)};
+  result.evaluations += 2;
+  const double full = LineMotionBound(delta);
+  while (top > 0) {
+    const Interval iv = stack[--top];
+    if (iv.e0 > rcm_bound_ || iv.e1 > rcm_bound_) {
       result.valid = false;
-      result.s = s;
+      result.s = iv.e0 > rcm_bound_ ? iv.s0 : iv.s1;
       return result;
     }
+    if (std::max(iv.e0, iv.e1) + 0.5 * full * (iv.s1 - iv.s0) <= rcm_bound_) continue;
+    const double sm = 0.5 * (iv.s0 + iv.s1);
+    const double em = RcmError(a + sm * delta);
+    ++result.evaluations;
+    if (top + 2 > 64 || full * (iv.s1 - iv.s0) < 1e-9) {
+      // Too fine to resolve further: within a nanometre of the bound counts as on it.
+      if (em > rcm_bound_) {
+        result.valid = false;
+        result.s = sm;
+        return result;
+      }
+      continue;
+    }
+    stack[top++] = {iv.s0, sm, iv.e0, em};
+    stack[top++] = {sm, iv.s1, em, iv.e1};
   }
   if (!stage_dofs_ || (delta.tail<kStageDofs>().norm() == 0.0)) {
     MotionCheck out = checker_->CheckMotion(*arm_, Joints(a), Joints(b), Stage(a));

@@ -108,7 +108,8 @@ class PlanningProblem {
 
   /// Continuous check of the straight motion from a to b in configuration space: the anatomy's
   /// conservative advancement (ToolCollisionChecker::CheckMotion, per stage-constant piece) and
-  /// the RCM error at steps no longer than 1 % of the bound's worth of motion.
+  /// the RCM error, by bisection until a Lipschitz bound of the tool line's motion proves each
+  /// piece within the bound.
   [[nodiscard]] MotionCheck CheckMotion(const Configuration& a, const Configuration& b) const;
 
   /// Configurations that reach the goal (IK of the calibrated model, both θ2 branches, from the
@@ -123,7 +124,12 @@ class PlanningProblem {
   [[nodiscard]] static double DofToFileUnits(int i, double value);
 
   /// The same problem with another start (re-planning from where the tool now is).
+  /// @throws std::invalid_argument when its size is not dofs().
   [[nodiscard]] PlanningProblem WithStart(Configuration start) const;
+  /// The same problem with another RCM bound [m] (> 0).
+  [[nodiscard]] PlanningProblem WithRcmBound(double rcm_bound) const;
+  /// The same problem after the eye moved by X_M'M: incision and goal tip moved with it.
+  [[nodiscard]] PlanningProblem Moved(const RigidTransform& X_MnewM) const;
 
  private:
   const CalibratedArm* arm_;

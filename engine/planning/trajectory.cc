@@ -78,7 +78,7 @@ SplineTrajectory SplineTrajectory::Through(const Eigen::MatrixXd& waypoints,
   out.h = h;
   out.control.resize(waypoints.rows(), points);
   // Three at rest at each end; the others spread evenly in arc length.
-  const int free = points - 4;  // control points 2 … points − 3 span the path
+  const int free = points - 5;  // control points 2 … points − 3 span the path
   for (int c = 0; c < points; ++c) {
     const int k = std::clamp(c - 2, 0, free);
     const double target = s.back() * static_cast<double>(k) / free;

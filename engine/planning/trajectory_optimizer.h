@@ -26,6 +26,9 @@ struct OptimizerOptions {
   double tolerance = 1e-6;  ///< Ipopt's tol (scaled problem)
   double max_time = 5.0;    ///< [s] Ipopt's max_cpu_time
   bool verbose = false;     ///< Ipopt's output (print_level 5); quiet otherwise
+  /// Ipopt's limited-memory (L-BFGS) Hessian instead of the exact Hessian of the objective and
+  /// the limit rows (Gauss–Newton for the RCM rows): converges far more slowly on the jerk term.
+  bool limited_memory = false;
 };
 
 /// What the optimizer returned.

@@ -145,9 +145,11 @@ ToolCollisionChecker::SegmentSearch ToolCollisionChecker::Coarse(const Eigen::Ve
   // arc length h can be below v − h. For validity (a finite `stop`) that is sphere tracing:
   // steps of v − stop. For the minimum, steps of (v − best) + max(|v| / 4, 1 µm): long where the
   // value is far above the best so far, short near it.
+  // The certified lower bound comes from consecutive samples: between arcs a0 < a1 with values
+  // v0, v1, a 1-Lipschitz function stays above (v0 + v1 − (a1 − a0)) / 2.
   constexpr double kMinStep = 0.25e-6, kMinSample = 1e-6;
   const bool validity = stop > -kInf;
-  double arc = 0.0;
+  double arc = 0.0, previous_arc = 0.0, previous = kInf;
   for (int guard = 0; guard < 1000000; ++guard) {
     Tissue t = Tissue::kUnknown;
     const double v = Value(s, arc, labels, with_margin, &t, nullptr);
@@ -156,16 +158,18 @@ ToolCollisionChecker::SegmentSearch ToolCollisionChecker::Coarse(const Eigen::Ve
       s.arc = arc;
       s.label = t;
     }
-    if (!std::isfinite(v) || s.value < stop || arc >= s.length) {
-      s.lower_bound = std::min(s.lower_bound, v);
-      break;
+    s.lower_bound = std::min(s.lower_bound, v);
+    if (std::isfinite(previous) && std::isfinite(v)) {
+      s.lower_bound = std::min(s.lower_bound, 0.5 * (previous + v - (arc - previous_arc)));
     }
+    if (!std::isfinite(v) || s.value < stop || arc >= s.length) break;
     const double step =
         std::min(s.length - arc,
                  validity ? std::max(v - stop, kMinStep)
                           : std::max(v - s.value, 0.0) + std::max(0.25 * std::abs(v), kMinSample));
-    s.lower_bound = std::min(s.lower_bound, v - step);
     if (arc == s.arc) s.bracket = step;
+    previous = v;
+    previous_arc = arc;
     arc += step;
   }
   s.bracket = std::max(s.bracket, kMinSample);

@@ -78,7 +78,7 @@ TEST(PlanningProblem, MarginGradientPredictsTheChangeOfClearance) {
   const auto scene = test::MakeAnteriorScene();
   const PlanningProblem problem = scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero());
   std::mt19937_64 rng(4);
-  int checked = 0;
+  int checked = 0, kinked = 0;
   for (int k = 0; k < 60; ++k) {
     const std::optional<Configuration> x = test::RandomValidConfiguration(problem, rng, 500);
     if (!x) continue;
@@ -89,10 +89,13 @@ TEST(PlanningProblem, MarginGradientPredictsTheChangeOfClearance) {
     const Configuration y = *x + step * g;
     const double d1 = problem.MarginDistance(y);
     const double predicted = step * g.squaredNorm();
-    EXPECT_NEAR(d1 - d0, predicted, 0.2 * predicted + 0.5 * kUm) << k;
+    // The distance field is smooth except where the nearest piece or boundary changes (a max
+    // of three distances, a min over pieces); a finite step can cross such a kink.
+    if (std::abs(d1 - d0 - predicted) > 0.2 * predicted + 0.5 * kUm) ++kinked;
     ++checked;
   }
   EXPECT_GT(checked, 40);
+  EXPECT_LE(kinked, checked / 10);
 }
 
 TEST(PlanningProblem, ChecksNameWhatIsBroken) {

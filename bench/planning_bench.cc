@@ -1,0 +1,114 @@
+// Speed of planning on the analytic anterior-segment scene (tests/support/planning_scenes.h):
+// RRTConnect + Ipopt (100 control points) + validation at 1 kHz of the longest move among
+// seeded random pairs of valid configurations, and a re-plan (stage recentring and the rest)
+// after the eye moved. Targets: plan + optimize + validate ≤ 50 ms; re-plan ≤ 20 ms.
+//
+//   build/bench/planning_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+
+#include <random>
+
+#include <benchmark/benchmark.h>
+
+#include "engine/planning/motion_planner.h"
+#include "tests/support/planning_scenes.h"
+
+namespace sclera {
+namespace {
+
+// The pair of valid configurations whose tips lie farthest apart among `pairs` seeded draws.
+std::pair<Configuration, Configuration> LongestMove(const PlanningProblem& probe, int pairs) {
+  std::mt19937_64 rng(17);
+  std::pair<Configuration, Configuration> best;
+  double longest = -1.0;
+  for (int k = 0; k < pairs; ++k) {
+    const auto a = test::RandomValidConfiguration(probe, rng);
+    const auto b = test::RandomValidConfiguration(probe, rng);
+    if (!a || !b) continue;
+    const double d = (probe.ToolPose(*a).translation() - probe.ToolPose(*b).translation()).norm();
+    if (d > longest) {
+      longest = d;
+      best = {*a, *b};
+    }
+  }
+  return best;
+}
+
+double TipPathLength(const PlanningProblem& problem, const TrajectorySamples& s) {
+  double length = 0.0;
+  for (int k = 1; k < s.size(); ++k) {
+    length += (problem.ToolPose(s.q.col(k)).translation() -
+               problem.ToolPose(s.q.col(k - 1)).translation())
+                  .norm();
+  }
+  return length;
+}
+
+void BM_PlanOptimizeValidate(benchmark::State& state) {
+  const auto scene = test::MakeAnteriorScene();
+  const PlanningProblem probe = scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero());
+  const auto [a, b] = LongestMove(probe, 60);
+  const PlanningProblem problem = scene->Problem(a, probe.ToolPose(b).translation());
+  MotionPlan plan;
+  for (auto _ : state) {
+    plan = PlanMotion(problem);
+    benchmark::DoNotOptimize(plan.status);
+  }
+  state.counters["ok"] = plan.ok() ? 1 : 0;
+  state.counters["tip_distance_mm"] =
+      (problem.ToolPose(a).translation() - problem.goal().p_M_tip).norm() * 1e3;
+  if (plan.ok()) {
+    state.counters["tip_path_mm"] = TipPathLength(problem, plan.Samples()) * 1e3;
+    state.counters["duration_s"] = plan.duration();
+    state.counters["plan_ms"] = plan.plan_time * 1e3;
+    state.counters["optimize_ms"] = plan.optimize_time * 1e3;
+    state.counters["validate_ms"] = plan.validate_time * 1e3;
+    state.counters["iterations"] = plan.optimizer_iterations;
+  }
+}
+BENCHMARK(BM_PlanOptimizeValidate)->Unit(benchmark::kMillisecond);
+
+void BM_Replan(benchmark::State& state) {
+  test::SceneOptions o;
+  o.assembly_error_seed = 7;
+  auto scene = test::MakeAnteriorScene(o);
+  PlanningProblem probe = scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero(), 1.0, true);
+  std::mt19937_64 rng(23);
+  auto a = test::RandomValidConfiguration(probe, rng);
+  auto b = test::RandomValidConfiguration(probe, rng);
+  Configuration start = *a;
+  for (int it = 0; it < 8; ++it) {
+    Eigen::Matrix<double, 3, Eigen::Dynamic> J;
+    const Eigen::Vector3d r = probe.RcmResidual(start, &J);
+    start.tail<3>() +=
+        Eigen::Matrix3d(J.rightCols<3>()).completeOrthogonalDecomposition().solve(-r);
+  }
+  const PlanningProblem problem =
+      scene->Problem(start, probe.ToolPose(*b).translation(), 20e-6, true);
+  const MotionPlan first = PlanMotion(problem);
+  const TrajectorySamples s = first.Samples();
+  const Configuration stopped = s.size() > 0 ? Configuration(s.q.col(s.size() / 2)) : start;
+  const RigidTransform X_MnewM(
+      Eigen::AngleAxisd(0.5 * M_PI / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix(),
+      Eigen::Vector3d(0.05e-3, 0.05e-3, 0.0));
+  scene->model->Repose(X_MnewM);
+  const PlanningProblem moved = MovedProblem(problem, X_MnewM, stopped);
+  MotionPlan plan;
+  for (auto _ : state) {
+    plan = Replan(moved);
+    benchmark::DoNotOptimize(plan.status);
+  }
+  state.counters["first_ok"] = first.ok() ? 1 : 0;
+  state.counters["ok"] = plan.ok() ? 1 : 0;
+  if (plan.ok()) {
+    state.counters["duration_s"] = plan.duration();
+    state.counters["plan_ms"] = plan.plan_time * 1e3;
+    state.counters["optimize_ms"] = plan.optimize_time * 1e3;
+    state.counters["validate_ms"] = plan.validate_time * 1e3;
+  }
+}
+BENCHMARK(BM_Replan)->Unit(benchmark::kMillisecond);
+
+}  // namespace
+}  // namespace sclera
+
+BENCHMARK_MAIN();

@@ -1,0 +1,10 @@
+# Speed of the trajectory optimizer (Ipopt, 100 control points) on a long intraocular move in the
+# analytic anterior-segment scene of the tests.
+add_executable(planning_optimizer_bench
+  ${CMAKE_CURRENT_LIST_DIR}/planning_optimizer_bench.cc
+  ${PROJECT_SOURCE_DIR}/tests/support/planning_scenes.cc
+  ${PROJECT_SOURCE_DIR}/tests/support/test_data.cc)
+target_include_directories(planning_optimizer_bench PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(planning_optimizer_bench PRIVATE SCLERA_DATA_DIR="${SCLERA_DATA_DIR}")
+target_link_libraries(planning_optimizer_bench
+  PRIVATE sclera::planning benchmark::benchmark sclera_warnings)

@@ -1,0 +1,198 @@
+#include "engine/planning/motion_planner.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include <fmt/format.h>
+
+namespace sclera {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point since) {
+  return std::chrono::duration<double>(Clock::now() - since).count();
+}
+
+// A straight motion from a to b at rest at both ends, as fast as the limits allow: the
+// control points lie on the segment in order, so the curve stays on it; the knot spacing is the
+// least for which the control points' differences keep every velocity, acceleration and jerk
+// limit (they scale as 1/h, 1/h², 1/h³).
+SplineTrajectory StraightMotion(const PlanningProblem& problem, const Configuration& a,
+                                const Configuration& b) {
+  Eigen::MatrixXd waypoints(a.size(), 2);
+  waypoints.col(0) = a;
+  waypoints.col(1) = b;
+  const DofLimits& l = problem.limits();
+  SplineTrajectory s = SplineTrajectory::Through(waypoints, l.velocity, 12, 1.0);
+  const Eigen::VectorXd v = s.VelocityBound(), acc = s.AccelerationBound(), j = s.JerkBound();
+  double h = 1e-3;
+  for (int i = 0; i < a.size(); ++i) {
+    h = std::max({h, v[i] / l.velocity[i], std::sqrt(acc[i] / l.acceleration[i]),
+                  std::cbrt(j[i] / l.jerk[i])});
+  }
+  s.h = h * (1.0 + 1e-9);
+  return s;
+}
+
+// The stage reading that puts the tool line of x through the incision (joints held): Gauss–
+// Newton on the RCM residual over the stage's three axes (its Jacobian has rank 2: the minimum-
+// norm step moves the stage perpendicular to the tool axis only).
+Configuration Recentred(const PlanningProblem& problem, Configuration x) {
+  for (int it = 0; it < 8; ++it) {
+    Eigen::Matrix<double, 3, Eigen::Dynamic> J;
+    const Eigen::Vector3d r = problem.RcmResidual(x, &J);
+    if (r.norm() < 1e-10) break;
+    const Eigen::Matrix3d Js = J.rightCols<kStageDofs>();
+    const Eigen::Vector3d step = Js.completeOrthogonalDecomposition().solve(-r);
+    x.tail<kStageDofs>() += step;
+  }
+  return x;
+}
+
+MotionPlan Failed(PlanStatus status, std::string message) {
+  MotionPlan p;
+  p.status = status;
+  p.message = std::move(message);
+  return p;
+}
+
+}  // namespace
+
+double MotionPlan::duration() const {
+  double d = 0.0;
+  for (const MotionSegment& s : segments) d += s.trajectory.duration();
+  return d;
+}
+
+TrajectorySamples MotionPlan::Samples() const {
+  TrajectorySamples out;
+  if (segments.empty()) return out;
+  int total = 0;
+  for (const MotionSegment& s : segments) total += s.samples.size();
+  const int dofs = static_cast<int>(segments.front().samples.q.rows());
+  out.q.resize(dofs, total);
+  out.v.resize(dofs, total);
+  out.a.resize(dofs, total);
+  double offset = 0.0;
+  int k = 0;
+  for (std::size_t n = 0; n < segments.size(); ++n) {
+    const TrajectorySamples& s = segments[n].samples;
+    // A segment's first sample repeats the previous one's last (both at rest there).
+    const int first = n == 0 ? 0 : 1;
+    for (int i = first; i < s.size(); ++i, ++k) {
+      out.t.push_back(offset + s.t[i]);
+      out.q.col(k) = s.q.col(i);
+      out.v.col(k) = s.v.col(i);
+      out.a.col(k) = s.a.col(i);
+    }
+    offset += segments[n].trajectory.duration();
+  }
+  out.q.conservativeResize(dofs, k);
+  out.v.conservativeResize(dofs, k);
+  out.a.conservativeResize(dofs, k);
+  return out;
+}
+
+MotionPlan PlanMotion(const PlanningProblem& problem, const MotionPlannerOptions& options) {
+  const Clock::time_point start = Clock::now();
+  MotionPlan plan;
+  const PathResult path = PlanPath(problem, options.path);
+  plan.plan_time = Seconds(start);
+  plan.planner = path.planner;
+  if (path.status != PlanStatus::kSolved) {
+    plan.status = path.status;
+    plan.message = path.message;
+    plan.total_time = Seconds(start);
+    return plan;
+  }
+  plan.path = path.waypoints;
+
+  OptimizerOptions optimizer = options.optimizer;
+  for (int attempt = 0; attempt < std::max(1, options.attempts); ++attempt) {
+    const Clock::time_point t_opt = Clock::now();
+    const OptimizerResult r = OptimizeTrajectory(problem, plan.path, optimizer);
+    plan.optimize_time += Seconds(t_opt);
+    plan.optimizer_iterations += r.iterations;
+    if (!r.success) {
+      plan.status = PlanStatus::kOptimizerFailed;
+      plan.message = r.message.empty() ? "trajectory optimizer: " + r.status : r.message;
+      break;
+    }
+    const Clock::time_point t_val = Clock::now();
+    MotionSegment segment;
+    segment.name = "move";
+    segment.trajectory = r.trajectory;
+    segment.samples = Sample(r.trajectory, options.sample_rate);
+    segment.validation = ValidateTrajectory(problem, segment.samples);
+    segment.rcm_bound = problem.rcm_bound();
+    plan.validate_time += Seconds(t_val);
+    if (segment.validation.valid) {
+      plan.segments = {std::move(segment)};
+      plan.status = PlanStatus::kSolved;
+      plan.message.clear();
+      break;
+    }
+    plan.status = PlanStatus::kValidationFailed;
+    plan.message = "validation: " + segment.validation.violations.front().Describe();
+    // Only a clearance lost between the knots is the optimizer's to fix, with more room.
+    const bool clearance_only = std::all_of(
+        segment.validation.violations.begin(), segment.validation.violations.end(),
+        [](const TrajectoryViolation& v) { return v.kind == "clearance" || v.kind == "motion"; });
+    if (!clearance_only) break;
+    optimizer.clearance_buffer *= 2.0;
+  }
+  plan.total_time = Seconds(start);
+  return plan;
+}
+
+PlanningProblem MovedProblem(const PlanningProblem& problem, const RigidTransform& X_MnewM,
+                             const Configuration& current) {
+  return problem.Moved(X_MnewM).WithStart(current);
+}
+
+MotionPlan Replan(const PlanningProblem& problem, const MotionPlannerOptions& options) {
+  const Clock::time_point start = Clock::now();
+  const double error = problem.RcmError(problem.start());
+  if (error <= problem.rcm_bound()) return PlanMotion(problem, options);
+  if (!problem.stage_dofs()) {
+    return Failed(PlanStatus::kInvalidStart,
+                  fmt::format("the tool line misses the incision by {:.4f} mm (bound {:.4f} mm) "
+                              "and the stage is not planned: it cannot be brought back",
+                              error * 1e3, problem.rcm_bound() * 1e3));
+  }
+  // Recentre: the stage alone, straight, until the tool line passes through the incision. The
+  // residual is linear in the stage along a straight stage move with the joints held, so the
+  // RCM error never exceeds the one it starts from.
+  const Configuration target = Recentred(problem, problem.start());
+  const PlanningProblem recentre = problem.WithRcmBound(error * (1.0 + 1e-6) + 1e-9);
+  MotionSegment segment;
+  segment.name = "recentre";
+  segment.trajectory = StraightMotion(recentre, problem.start(), target);
+  segment.samples = Sample(segment.trajectory, options.sample_rate);
+  const Clock::time_point t_val = Clock::now();
+  segment.validation = ValidateTrajectory(recentre, segment.samples);
+  segment.rcm_bound = recentre.rcm_bound();
+  const double recentre_validate = Seconds(t_val);
+  if (!segment.validation.valid) {
+    MotionPlan p = Failed(PlanStatus::kValidationFailed,
+                          "re-planning: moving the stage back onto the incision: " +
+                              segment.validation.violations.front().Describe());
+    p.total_time = Seconds(start);
+    return p;
+  }
+  if (problem.RcmError(target) > problem.rcm_bound()) {
+    return Failed(PlanStatus::kInvalidStart,
+                  fmt::format("re-planning: the stage cannot bring the tool line within {:.4f} "
+                              "mm of the incision",
+                              problem.rcm_bound() * 1e3));
+  }
+  MotionPlan rest = PlanMotion(problem.WithStart(target), options);
+  rest.validate_time += recentre_validate;
+  rest.segments.insert(rest.segments.begin(), std::move(segment));
+  rest.total_time = Seconds(start);
+  return rest;
+}
+
+}  // namespace sclera

@@ -1,0 +1,74 @@
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "engine/planning/path_planner.h"
+#include "engine/planning/planning_problem.h"
+#include "engine/planning/trajectory.h"
+#include "engine/planning/trajectory_optimizer.h"
+#include "engine/planning/validation.h"
+
+namespace sclera {
+
+/// How a motion is planned: the path planner's and the optimizer's options, and the rate the
+/// trajectory is sampled and validated at.
+struct MotionPlannerOptions {
+  PathPlannerOptions path;
+  OptimizerOptions optimizer;
+  double sample_rate = 1000.0;  ///< [Hz] the drives' rate
+  /// When validation finds a clearance breach between knots, the optimizer runs again with its
+  /// clearance buffer doubled, at most this many times.
+  int attempts = 3;
+};
+
+/// One validated trajectory segment: its problem's start to its end.
+struct MotionSegment {
+  std::string name;  ///< "move", or "recentre" (re-planning: the stage back onto the incision)
+  SplineTrajectory trajectory;
+  TrajectorySamples samples;
+  ValidationResult validation;
+  double rcm_bound = 0.0;  ///< [m] the bound this segment was validated against
+};
+
+/// A planned, optimized and validated motion (DESIGN.md: Trajectory), or why there is none.
+struct MotionPlan {
+  PlanStatus status = PlanStatus::kTimeout;
+  std::string message;                ///< why, when not solved
+  std::string planner;                ///< the OMPL planner used
+  std::vector<Configuration> path;    ///< the planner's simplified path
+  std::vector<MotionSegment> segments;  ///< in order; the samples' times restart in each
+  int optimizer_iterations = 0;
+  double plan_time = 0.0, optimize_time = 0.0, validate_time = 0.0, total_time = 0.0;  ///< [s]
+
+  [[nodiscard]] bool ok() const { return status == PlanStatus::kSolved; }
+  /// Duration of all segments [s].
+  [[nodiscard]] double duration() const;
+  /// All segments' samples in one, times running on.
+  [[nodiscard]] TrajectorySamples Samples() const;
+};
+
+/// Plan (OMPL), optimize (Ipopt) and validate at the sample rate. Expected failures are
+/// statuses with a message: an invalid start or goal, no path in time, an optimizer that finds
+/// no feasible trajectory, a trajectory that breaks the safety contract.
+[[nodiscard]] MotionPlan PlanMotion(const PlanningProblem& problem,
+                                    const MotionPlannerOptions& options = {});
+
+/// The problem after the eye moved rigidly by X_M'M (from the frame the problem was posed in to
+/// the current one): the incision and the goal move with it; the start becomes `current` (the
+/// tool at rest where it was stopped). The anatomy model itself is re-posed by its owner
+/// (AnatomyModel::Repose); the checker sees it.
+[[nodiscard]] PlanningProblem MovedProblem(const PlanningProblem& problem,
+                                           const RigidTransform& X_MnewM,
+                                           const Configuration& current);
+
+/// Re-planning from `problem.start()` (the tool at rest) to the same goal, for a problem whose
+/// anatomy changed (MovedProblem). When the tool line no longer passes within the bound of the
+/// incision — the eye moved under it — and the stage is planned, a "recentre" segment first
+/// moves the stage alone so that the tool line passes through the incision again (its RCM error
+/// only decreases on the way; it is validated against the error it starts from); then the
+/// remainder is planned as usual. Without stage DOFs such a start is kInvalidStart.
+[[nodiscard]] MotionPlan Replan(const PlanningProblem& problem,
+                                const MotionPlannerOptions& options = {});
+
+}  // namespace sclera

@@ -1,0 +1,239 @@
+#include "engine/planning/motion_planner.h"
+
+#include <cmath>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include <gtest/gtest.h>
+
+#include "engine/planning/trajectory_io.h"
+#include "tests/support/planning_scenes.h"
+#include "tests/support/test_data.h"
+
+namespace sclera {
+namespace {
+
+constexpr double kMm = 1e-3, kUm = 1e-6;
+
+// Independent checks of a sampled motion against the safety contract: limits recomputed from
+// the positions by finite differences, the RCM error and every margin at every sample.
+void ExpectSafe(const PlanningProblem& problem, const TrajectorySamples& s, double rcm_bound) {
+  const DofLimits& l = problem.limits();
+  ASSERT_GT(s.size(), 3);
+  const double dt = 1e-3;
+  for (int k = 0; k < s.size(); ++k) {
+    const Configuration x = s.q.col(k);
+    for (int i = 0; i < problem.dofs(); ++i) {
+      EXPECT_GE(x[i], l.lower[i]);
+      EXPECT_LE(x[i], l.upper[i]);
+    }
+    EXPECT_LE(problem.RcmError(x), rcm_bound) << "t = " << s.t[k];
+    EXPECT_GE(problem.MarginDistance(x), 0.0) << "t = " << s.t[k];
+  }
+  // Finite differences of the 1 kHz positions (the last interval may be shorter: left out).
+  // Each difference quotient is the mean of the derivative over its stencil, so it cannot exceed
+  // the derivative's bound.
+  for (int k = 0; k + 4 < s.size(); ++k) {
+    for (int i = 0; i < problem.dofs(); ++i) {
+      const double v = (s.q(i, k + 1) - s.q(i, k)) / dt;
+      const double a = (s.q(i, k + 2) - 2 * s.q(i, k + 1) + s.q(i, k)) / (dt * dt);
+      const double j =
+          (s.q(i, k + 3) - 3 * s.q(i, k + 2) + 3 * s.q(i, k + 1) - s.q(i, k)) / (dt * dt * dt);
+      EXPECT_LE(std::abs(v), l.velocity[i] * (1 + 1e-6) + 1e-12) << i << " at " << k;
+      EXPECT_LE(std::abs(a), l.acceleration[i] * (1 + 1e-6) + 1e-9) << i << " at " << k;
+      EXPECT_LE(std::abs(j), l.jerk[i] * (1 + 1e-6) + 1e-6) << i << " at " << k;
+    }
+  }
+  // At rest at both ends.
+  EXPECT_LT(s.v.col(0).norm(), 1e-12);
+  EXPECT_LT(s.v.col(s.size() - 1).norm(), 1e-9);
+}
+
+// A random solvable problem of the plain scene: a valid start and a valid goal configuration's
+// tip.
+std::optional<PlanningProblem> RandomProblem(const test::PlanningScene& scene, std::mt19937_64& rng,
+                                             double rcm_bound = 50e-6, bool stage = false) {
+  const PlanningProblem probe = scene.Problem(Configuration::Zero(4), Eigen::Vector3d::Zero(),
+                                              rcm_bound, stage);
+  const auto a = test::RandomValidConfiguration(probe, rng);
+  const auto b = test::RandomValidConfiguration(probe, rng);
+  if (!a || !b) return std::nullopt;
+  return scene.Problem(a->head<4>(), probe.ToolPose(*b).translation(), rcm_bound, stage);
+}
+
+TEST(MotionPlanner, PlansOptimizesAndValidatesAroundAPost) {
+  test::SceneOptions o;
+  o.posts = {{-1.0 * kMm, 0.0, 0.5 * kMm}};
+  const auto scene = test::MakeAnteriorScene(o);
+  // From one side of the post to the other, both tips 0.3 mm deep in the chamber.
+  std::mt19937_64 rng(5);
+  const PlanningProblem probe = scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero());
+  int planned = 0;
+  for (int trial = 0; trial < 40 && planned < 3; ++trial) {
+    const auto a = test::RandomValidConfiguration(probe, rng);
+    const auto b = test::RandomValidConfiguration(probe, rng);
+    ASSERT_TRUE(a && b);
+    const Eigen::Vector3d pa = probe.ToolPose(*a).translation(),
+                          pb = probe.ToolPose(*b).translation();
+    // Only pairs the post separates: the straight joint motion between them is not allowed.
+    if (probe.CheckMotion(*a, *b).valid) continue;
+    if (pa.y() * pb.y() > 0.0) continue;
+    const PlanningProblem problem = scene->Problem(*a, pb);
+    const MotionPlan plan = PlanMotion(problem);
+    ASSERT_TRUE(plan.ok()) << ToString(plan.status) << ": " << plan.message;
+    ++planned;
+    const TrajectorySamples s = plan.Samples();
+    ExpectSafe(problem, s, problem.rcm_bound());
+    EXPECT_LT((problem.ToolPose(s.q.col(s.size() - 1)).translation() - pb).norm(),
+              problem.goal().tolerance);
+    EXPECT_LT((s.q.col(0) - *a).norm(), 1e-12);
+  }
+  EXPECT_EQ(planned, 3);
+}
+
+TEST(MotionPlanner, SucceedsOnNinetyNinePercentOfRandomProblems) {
+  const auto scene = test::MakeAnteriorScene();
+  std::mt19937_64 rng(11);
+  int solved = 0, total = 0;
+  for (int k = 0; k < 100; ++k) {
+    const std::optional<PlanningProblem> problem = RandomProblem(*scene, rng);
+    ASSERT_TRUE(problem);
+    MotionPlannerOptions options;
+    options.path.seed = 100 + k;
+    const MotionPlan plan = PlanMotion(*problem, options);
+    ++total;
+    if (plan.ok()) {
+      ++solved;
+      EXPECT_TRUE(plan.segments.front().validation.valid);
+    } else {
+      ADD_FAILURE() << k << ": " << ToString(plan.status) << ": " << plan.message;
+    }
+  }
+  RecordProperty("solved", std::to_string(solved) + " of " + std::to_string(total));
+  EXPECT_GE(solved, 99);
+}
+
+TEST(MotionPlanner, InfeasibleGoalsSayWhy) {
+  const auto scene = test::MakeAnteriorScene();
+  std::mt19937_64 rng(3);
+  const PlanningProblem probe = scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero());
+  const auto a = test::RandomValidConfiguration(probe, rng);
+  ASSERT_TRUE(a);
+  // In the iris (0.2 mm under its surface, 3.5 mm from the apex).
+  const double x = 3.5 * kMm, y = 0.0;
+  const Eigen::Vector3d in_iris(x, y, test::PlanningScene::IrisAnterior(x, y) + 0.2 * kMm);
+  const MotionPlan iris = PlanMotion(scene->Problem(*a, in_iris));
+  EXPECT_EQ(iris.status, PlanStatus::kGoalInvalid) << iris.message;
+  EXPECT_FALSE(iris.message.empty());
+  const MotionPlan far = PlanMotion(scene->Problem(*a, Eigen::Vector3d(0, 30 * kMm, 0)));
+  EXPECT_EQ(far.status, PlanStatus::kGoalUnreachable) << far.message;
+}
+
+TEST(MotionPlanner, ReplansAfterTheEyeMovedAndKeepsEveryConstraint) {
+  test::SceneOptions o;
+  o.assembly_error_seed = 7;  // a calibrated arm whose tool lines miss the nominal RCM
+  auto scene = test::MakeAnteriorScene(o);
+  std::mt19937_64 rng(21);
+  const double bound = 20 * kUm;
+  // A start whose tool line passes through the incision: the stage placed for it.
+  PlanningProblem probe =
+      scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero(), 1.0, true);
+  std::optional<PlanningProblem> problem;
+  for (int trial = 0; trial < 50 && !problem; ++trial) {
+    auto a = test::RandomValidConfiguration(probe, rng);
+    auto b = test::RandomValidConfiguration(probe, rng);
+    ASSERT_TRUE(a && b);
+    // Put the stage where the tool line of `a` passes through the incision.
+    Configuration start = *a;
+    for (int it = 0; it < 8; ++it) {
+      Eigen::Matrix<double, 3, Eigen::Dynamic> J;
+      const Eigen::Vector3d r = probe.RcmResidual(start, &J);
+      start.tail<3>() += Eigen::Matrix3d(J.rightCols<3>()).completeOrthogonalDecomposition().solve(-r);
+    }
+    const PlanningProblem p =
+        scene->Problem(start, probe.ToolPose(*b).translation(), bound, true);
+    if (p.IsValid(start) && !p.GoalConfigurations().empty()) problem = p;
+  }
+  ASSERT_TRUE(problem);
+  const MotionPlan first = PlanMotion(*problem);
+  ASSERT_TRUE(first.ok()) << first.message;
+  ExpectSafe(*problem, first.Samples(), bound);
+
+  // Halfway, the eye moves: 0.15 mm sideways and 1° about the vertical through the apex. The
+  // tool is stopped where it was (at rest) and the anatomy re-posed.
+  const TrajectorySamples s = first.Samples();
+  const Configuration stopped = s.q.col(s.size() / 2);
+  const RigidTransform X_MnewM(
+      Eigen::AngleAxisd(1.0 * M_PI / 180.0, Eigen::Vector3d::UnitZ()).toRotationMatrix(),
+      Eigen::Vector3d(0.1 * kMm, 0.11 * kMm, 0.0));
+  scene->model->Repose(X_MnewM);
+  const PlanningProblem moved = MovedProblem(*problem, X_MnewM, stopped);
+  ASSERT_GT(moved.RcmError(stopped), bound);  // the incision moved off the tool line
+  const MotionPlan again = Replan(moved);
+  ASSERT_TRUE(again.ok()) << ToString(again.status) << ": " << again.message;
+  ASSERT_EQ(again.segments.size(), 2u);
+  EXPECT_EQ(again.segments[0].name, "recentre");
+  // The recentring never makes the RCM error worse than where it started ...
+  ExpectSafe(moved.WithRcmBound(moved.RcmError(stopped) * (1 + 1e-6) + 1e-9),
+             again.segments[0].samples, moved.RcmError(stopped) * (1 + 1e-6) + 1e-9);
+  // ... and the rest keeps the bound, the margins of the moved anatomy and the limits, and ends
+  // on the moved goal.
+  const TrajectorySamples rest = again.segments[1].samples;
+  ExpectSafe(moved, rest, bound);
+  EXPECT_LT((moved.ToolPose(rest.q.col(rest.size() - 1)).translation() - moved.goal().p_M_tip)
+                .norm(),
+            moved.goal().tolerance);
+  EXPECT_LT((moved.goal().p_M_tip - X_MnewM * problem->goal().p_M_tip).norm(), 1e-12);
+}
+
+TEST(MotionPlanner, WritesTheTrajectoryFileAndReport) {
+  const auto scene = test::MakeAnteriorScene();
+  std::mt19937_64 rng(31);
+  const std::optional<PlanningProblem> problem = RandomProblem(*scene, rng);
+  ASSERT_TRUE(problem);
+  const MotionPlan plan = PlanMotion(*problem);
+  ASSERT_TRUE(plan.ok()) << plan.message;
+  const std::filesystem::path dir = test::TempDir("motion_planner_io");
+  const TrajectorySamples s = plan.Samples();
+  WriteTrajectoryCsv(*problem, s, dir / "trajectory.csv");
+  std::ifstream in(dir / "trajectory.csv");
+  std::string header;
+  std::getline(in, header);
+  EXPECT_EQ(header,
+            "t_s,theta1_deg,theta2_deg,d3_mm,theta4_deg,d5_mm,tip_x_mm,tip_y_mm,tip_z_mm,axis_x,"
+            "axis_y,axis_z");
+  int rows = 0;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::stringstream ss(line);
+    std::vector<double> v;
+    std::string cell;
+    while (std::getline(ss, cell, ',')) v.push_back(std::stod(cell));
+    ASSERT_EQ(v.size(), 12u);
+    // The tool line is the calibrated model's at the row's joints.
+    Configuration x(4);
+    x << v[1] * M_PI / 180, v[2] * M_PI / 180, v[3] * 1e-3, v[4] * M_PI / 180;
+    const RigidTransform X = problem->ToolPose(x);
+    EXPECT_LT((X.translation() * 1e3 - Eigen::Vector3d(v[6], v[7], v[8])).norm(), 1e-5);
+    EXPECT_NEAR(v[0], s.t[rows], 1e-6);
+    ++rows;
+  }
+  EXPECT_EQ(rows, s.size());
+  const auto j = PlanReport(*problem, plan, "trajectory.csv");
+  EXPECT_EQ(j["status"], "solved");
+  EXPECT_EQ(j["trajectory"], "trajectory.csv");
+  EXPECT_NEAR(j["duration_s"].get<double>(), plan.duration(), 1e-12);
+  EXPECT_EQ(j["incision_M_mm"].size(), 3u);
+  EXPECT_NEAR(j["rcm_bound_mm"].get<double>(), 0.05, 1e-12);
+  EXPECT_LE(j["max_rcm_error_mm"].get<double>(), 0.05);
+  ASSERT_TRUE(j["clearance"].contains("iris"));
+  EXPECT_GE(j["clearance"]["iris"]["min_mm"].get<double>(),
+            j["clearance"]["iris"]["margin_mm"].get<double>());
+  for (const char* k : {"plan", "optimize", "validate", "total"}) {
+    EXPECT_TRUE(j["timing_s"].contains(k)) << k;
+  }
+}
+
+}  // namespace
+}  // namespace sclera
