@@ -71,7 +71,8 @@ void BM_Replan(benchmark::State& state) {
   test::SceneOptions o;
   o.assembly_error_seed = 7;
   auto scene = test::MakeAnteriorScene(o);
-  PlanningProblem probe = scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero(), 1.0, true);
+  PlanningProblem probe =
+      scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero(), 1.0, true);
   std::mt19937_64 rng(23);
   auto a = test::RandomValidConfiguration(probe, rng);
   auto b = test::RandomValidConfiguration(probe, rng);

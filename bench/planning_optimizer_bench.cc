@@ -51,11 +51,11 @@ const Move& LongMove() {
 
 void BM_OptimizeTrajectory(benchmark::State& state) {
   const Move& m = LongMove();
-  const PlanningProblem problem =
-      m.scene->Problem(m.path.front(), m.scene->arm->ToolPoseInM(
-                                           JointVector(m.path.back().head<kArmDofs>()),
-                                           m.scene->arm->stage_home())
-                                           .translation());
+  const PlanningProblem problem = m.scene->Problem(
+      m.path.front(),
+      m.scene->arm
+          ->ToolPoseInM(JointVector(m.path.back().head<kArmDofs>()), m.scene->arm->stage_home())
+          .translation());
   OptimizerOptions options;
   options.control_points = static_cast<int>(state.range(0));
   OptimizerResult r;

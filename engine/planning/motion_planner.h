@@ -34,9 +34,9 @@ struct MotionSegment {
 /// A planned, optimized and validated motion (DESIGN.md: Trajectory), or why there is none.
 struct MotionPlan {
   PlanStatus status = PlanStatus::kTimeout;
-  std::string message;                ///< why, when not solved
-  std::string planner;                ///< the OMPL planner used
-  std::vector<Configuration> path;    ///< the planner's simplified path
+  std::string message;                  ///< why, when not solved
+  std::string planner;                  ///< the OMPL planner used
+  std::vector<Configuration> path;      ///< the planner's simplified path
   std::vector<MotionSegment> segments;  ///< in order; the samples' times restart in each
   int optimizer_iterations = 0;
   double plan_time = 0.0, optimize_time = 0.0, validate_time = 0.0, total_time = 0.0;  ///< [s]

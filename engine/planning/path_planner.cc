@@ -10,7 +10,6 @@
 #include <stdexcept>
 #include <utility>
 
-#include <Eigen/Dense>
 #include <fmt/format.h>
 #include <ompl/base/ConstrainedSpaceInformation.h>
 #include <ompl/base/Constraint.h>
@@ -55,7 +54,6 @@
 #include <ompl/geometric/planners/rrt/RRTXstatic.h>
 #include <ompl/geometric/planners/rrt/RRTsharp.h>
 #include <ompl/geometric/planners/rrt/RRTstar.h>
-#include <ompl/geometric/planners/rrt/SORRTstar.h>
 #include <ompl/geometric/planners/rrt/TRRT.h>
 #include <ompl/geometric/planners/sbl/SBL.h>
 #include <ompl/geometric/planners/sst/SST.h>
@@ -64,6 +62,7 @@
 #include <ompl/util/Console.h>
 #include <ompl/util/Exception.h>
 #include <ompl/util/RandomNumbers.h>
+#include <Eigen/Dense>
 
 #include "geometry/anatomy/tissue.h"
 
@@ -79,7 +78,9 @@ double Seconds(Clock::time_point since) {
   return std::chrono::duration<double>(Clock::now() - since).count();
 }
 
-// The planners by name. OMPL names its default (k-nearest) BIT* "kBITstar"; constructed under
+// The planners by name (SORRTstar is left out: in OMPL 1.5 its ordered informed sampling
+// does not return to the termination condition on these problems and runs on past any time
+// budget). OMPL names its default (k-nearest) BIT* "kBITstar"; constructed under
 // that name it does not rename itself with a warning.
 using PlannerFactory = ob::PlannerPtr (*)(const ob::SpaceInformationPtr&);
 
@@ -102,7 +103,6 @@ const PlannerEntry kPlanners[] = {
     {"RRT", &Make<og::RRT>},
     {"RRTstar", &Make<og::RRTstar>},
     {"InformedRRTstar", &Make<og::InformedRRTstar>},
-    {"SORRTstar", &Make<og::SORRTstar>},
     {"RRTsharp", &Make<og::RRTsharp>},
     {"RRTXstatic", &Make<og::RRTXstatic>},
     {"BiTRRT", &Make<og::BiTRRT>},
@@ -279,6 +279,25 @@ class RcmConstraint : public ob::Constraint {
     (void)problem_.RcmResidual(coordinates_.ToSi(y), &J);
     out = E_.transpose() * J * coordinates_.speed().asDiagonal();
   }
+  // Newton's method with minimum-norm steps, as OMPL's own projection does; its solve goes
+  // through an SVD whose unitaries Debian's OMPL 1.5 build does not ask for (Eigen asserts).
+  // The 2 × n Jacobian has full row rank near the manifold: J⁺ f = Jᵀ (J Jᵀ)⁻¹ f.
+  bool project(Eigen::Ref<Eigen::VectorXd> y) const override {
+    Eigen::VectorXd f(2);
+    Eigen::MatrixXd J(2, y.size());
+    for (unsigned int k = 0; k < getMaxIterations(); ++k) {
+      function(y, f);
+      if (f.norm() <= getTolerance()) return true;
+      jacobian(y, J);
+      const Eigen::Matrix2d JJt = J * J.transpose();
+      const Eigen::LDLT<Eigen::Matrix2d> ldlt(JJt);
+      if (ldlt.info() != Eigen::Success || !(std::abs(JJt.determinant()) > 0.0)) return false;
+      y -= J.transpose() * ldlt.solve(Eigen::Vector2d(f));
+      if (!y.allFinite()) return false;
+    }
+    function(y, f);
+    return f.norm() <= getTolerance();
+  }
 
  private:
   const PlanningProblem& problem_;
@@ -364,7 +383,10 @@ class MotionValidator : public ob::MotionValidator {
  public:
   MotionValidator(ob::SpaceInformation* si, const PlanningProblem& problem, StateAccess access,
                   const ob::ConstrainedStateSpace* manifold)
-      : ob::MotionValidator(si), problem_(problem), access_(std::move(access)), manifold_(manifold) {}
+      : ob::MotionValidator(si),
+        problem_(problem),
+        access_(std::move(access)),
+        manifold_(manifold) {}
 
   [[nodiscard]] bool checkMotion(const ob::State* s1, const ob::State* s2) const override {
     std::pair<ob::State*, double> unused(nullptr, 0.0);
@@ -498,8 +520,8 @@ std::unique_ptr<OmplProblem> MakeOmplProblem(const PlanningProblem& problem,
 
   out->si->setStateValidityChecker(
       std::make_shared<ValidityChecker>(out->si.get(), problem, *out->access));
-  out->si->setMotionValidator(std::make_shared<MotionValidator>(out->si.get(), problem,
-                                                                *out->access, out->manifold.get()));
+  out->si->setMotionValidator(
+      std::make_shared<MotionValidator>(out->si.get(), problem, *out->access, out->manifold.get()));
   out->si->setStateValidityCheckingResolution(check_resolution);
   out->si->setup();
 
@@ -575,7 +597,8 @@ std::vector<Configuration> ReachingConfigurations(const PlanningProblem& problem
   std::vector<Configuration> reached;
   *nearest = std::numeric_limits<double>::infinity();
   const auto add = [&](const std::optional<JointVector>& seed) {
-    const IkResult ik = problem.arm().InverseKinematicsInM(problem.goal().p_M_tip, roll, stage, seed);
+    const IkResult ik =
+        problem.arm().InverseKinematicsInM(problem.goal().p_M_tip, roll, stage, seed);
     *nearest = std::min(*nearest, ik.error);
     if (!Reached(ik.status)) return;
     Configuration x = problem.start();
@@ -663,8 +686,8 @@ Goals FindGoals(const PlanningProblem& problem) {
     out.status = PlanStatus::kGoalUnreachable;
     out.message = fmt::format(
         "goal unreachable: no configuration within the joint limits puts the tip on {} (the "
-        "nearest tip is {:.1f} um from it)",
-        FormatMm(problem.goal().p_M_tip), nearest * 1e6);
+        "nearest tip is {:.3f} mm from it)",
+        FormatMm(problem.goal().p_M_tip), nearest * 1e3);
     return out;
   }
   out.status = PlanStatus::kGoalInvalid;
@@ -732,8 +755,9 @@ std::string Recheck(const PlanningProblem& problem, const std::vector<Configurat
 
 // Reduced vertices, shortcuts (joint space only: OMPL's shortcuts need a metric space), a closer
 // goal, collapsed vertices, in rounds until nothing changes or the budget is spent (each step
-// starts only within the budget, the first always). No B-spline smoothing: the trajectory optimizer smooths, and starts best from few
-// corners. Deterministic for a seed as long as the budget is not what stops it.
+// starts only within the budget, the first always). No B-spline smoothing: the trajectory optimizer
+// smooths, and starts best from few corners. Deterministic for a seed as long as the budget is not
+// what stops it.
 void Simplify(const OmplProblem& p, double budget, og::PathGeometric* path) {
   if (!(budget > 0.0)) return;
   og::PathSimplifier simplifier(p.si, p.goal);
@@ -769,8 +793,8 @@ void CheckOptions(const PathPlannerOptions& o) {
     throw std::invalid_argument(fmt::format("path planner: range {} must be >= 0", o.range));
   }
   if (!(o.check_resolution > 0.0 && o.check_resolution <= 1.0)) {
-    throw std::invalid_argument(fmt::format(
-        "path planner: check_resolution {} must be in (0, 1]", o.check_resolution));
+    throw std::invalid_argument(
+        fmt::format("path planner: check_resolution {} must be in (0, 1]", o.check_resolution));
   }
 }
 
@@ -854,8 +878,8 @@ PathResult PlanPath(const PlanningProblem& problem, const PathPlannerOptions& op
     const ob::PlannerPtr planner = make(p->si);
     planner->setProblemDefinition(pdef);
     if (options.range > 0.0 && planner->params().hasParam("range")) {
-      planner->params().setParam(
-          "range", fmt::format("{:.17g}", options.range * p->si->getMaximumExtent()));
+      planner->params().setParam("range",
+                                 fmt::format("{:.17g}", options.range * p->si->getMaximumExtent()));
     }
     planner->setup();
 
@@ -894,8 +918,8 @@ PathResult PlanPath(const PlanningProblem& problem, const PathPlannerOptions& op
     return result;
   } catch (const ompl::Exception& e) {
     result.status = PlanStatus::kTimeout;
-    result.message = fmt::format("{} could not plan: {}{}", options.planner, e.what(),
-                                 session.Said());
+    result.message =
+        fmt::format("{} could not plan: {}{}", options.planner, e.what(), session.Said());
     result.waypoints.clear();
     return result;
   }
@@ -950,9 +974,8 @@ void WriteOmplBenchmark(const PlanningProblem& problem, const PlannerBenchmarkOp
       /*simplify=*/true);
   benchmark.benchmark(request);
   if (!benchmark.saveResultsToFile(log_file.string().c_str())) {
-    throw std::runtime_error(
-        fmt::format("planner benchmark: cannot write the log {}{}", log_file.string(),
-                    session.Said()));
+    throw std::runtime_error(fmt::format("planner benchmark: cannot write the log {}{}",
+                                         log_file.string(), session.Said()));
   }
 }
 

@@ -87,8 +87,8 @@ PlanningProblem PlanningProblem::WithStart(Configuration start) const {
 
 PlanningProblem PlanningProblem::WithRcmBound(double rcm_bound) const {
   if (!(rcm_bound > 0.0) || !std::isfinite(rcm_bound)) {
-    throw std::invalid_argument(fmt::format("planning problem: RCM bound {} m must be > 0",
-                                            rcm_bound));
+    throw std::invalid_argument(
+        fmt::format("planning problem: RCM bound {} m must be > 0", rcm_bound));
   }
   PlanningProblem p = *this;
   p.rcm_bound_ = rcm_bound;

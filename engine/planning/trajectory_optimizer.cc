@@ -5,17 +5,17 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
-#include <optional>
 #include <numbers>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include <fmt/format.h>
 #include <IpIpoptApplication.hpp>
 #include <IpSolveStatistics.hpp>
 #include <IpTNLP.hpp>
-#include <fmt/format.h>
 
 namespace sclera {
 namespace {
@@ -28,10 +28,8 @@ constexpr double kNoBound = 2e19;
 // One unit of a clearance constraint [m], so that its values and gradients are O(1) like the
 // others (a margin is ~0.1 mm; the gradient of the margin distance is a tool point's motion).
 constexpr double kClearanceScale = 100e-6;
-// Bounds of the knot spacing h [s].
-constexpr double kMinSpacing = 1e-4, kMaxSpacing = 1.0;
-// Room the warm start's h leaves below the limits (interior points start inside).
-constexpr double kWarmStartSafety = 1.05;
+// The longest knot spacing a warm start gets [s].
+constexpr double kMaxSpacing = 1.0;
 // The curve's point at knot k is Σ_j w_j c_{k+j}.
 constexpr double kKnotWeights[3] = {1.0 / 6.0, 4.0 / 6.0, 1.0 / 6.0};
 // Forward differences: Δ^o c_k = Σ_j kDifference[o][j] c_{k+j}.
@@ -42,20 +40,15 @@ constexpr double kViolationTolerance = 1e-4;
 
 // Everything the NLP needs besides the problem.
 struct Setup {
-  SplineTrajectory warm;            // c⁰ (with the fixed ends) and h₀
-  Eigen::VectorXd scale;            // s_i: variable z = (c − c⁰) / s_i
-  Eigen::VectorXd range;            // per-DOF scale of the deviation term
-  std::vector<Eigen::VectorXd> limit;  // [1] velocity, [2] acceleration, [3] jerk
-  double rcm_target = 0.0;          // ρ · bound [m]
+  SplineTrajectory warm;                 // c⁰ (with the fixed ends) and h₀
+  Eigen::VectorXd scale;                 // s_i: variable z = (c − c⁰) / s_i
+  Eigen::VectorXd range;                 // per-DOF scale of the deviation term
+  Eigen::VectorXd trust;                 // how far a control point may leave the warm start
+  Eigen::VectorXd jerk;                  // the jerk limits: the jerk term's per-DOF scale
+  double jerk_norm = 1.0;                // the warm start's jerk term: the objective's unit
+  double rcm_target = 0.0;               // ρ · bound [m]
   std::vector<double> clearance_target;  // per knot 0 … N − 3 [m] (ends unused)
-  double time_weight = 0.0, path_weight = 0.0;
-};
-
-// One limit |Δ^order c_{k,dof}| ≤ limit · h^order as one row Δ / (limit h^order) ∈ [−1, 1]: a
-// ratio to the limit, O(1) whatever the DOF's units. (Not Δ − limit h^o ≤ 0: its slack grows
-// without bound with h, and the barrier of thousands of such rows drives h up while μ is large.)
-struct DifferenceRow {
-  int order = 1, k = 0, dof = 0;
+  double path_weight = 0.0;
 };
 
 // RCM residual and margin distance at one knot, with their derivatives by the knot's point.
@@ -129,11 +122,24 @@ void EvaluateKnot(const PlanningProblem& problem, const Eigen::VectorXd& p, Knot
   }
 }
 
-// The direct transcription for Ipopt. Variables x = [z_3 … z_{N−4}, τ]: z_k = (c_k − c⁰_k) / s
-// per DOF (the deviation from the warm start in units of one warm-start knot interval at the
-// DOF's speed limit) and τ = h / h₀. Constraints, in this order: the difference rows (velocity,
-// acceleration, jerk), then per knot 1 … N − 4 the RCM row |r|² / (ρ b)² ≤ 1 and
-// the clearance row d / kClearanceScale ≥ target / kClearanceScale.
+// Σ over the spline's jerk differences of (Δ³c / j)² per DOF, the warm start's knot spacing
+// left out (a constant factor at fixed spacing).
+[[nodiscard]] double JerkSum(const Eigen::MatrixXd& control, const Eigen::VectorXd& jerk) {
+  double sum = 0.0;
+  for (Eigen::Index k = 0; k + 3 < control.cols(); ++k) {
+    const Eigen::VectorXd d3 =
+        -control.col(k) + 3.0 * control.col(k + 1) - 3.0 * control.col(k + 2) + control.col(k + 3);
+    sum += d3.cwiseQuotient(jerk).squaredNorm();
+  }
+  return sum;
+}
+
+// The direct transcription for Ipopt, at fixed knot spacing: the geometry of the motion. Time
+// is then set exactly (OptimizeTrajectory): the least spacing at which the control points'
+// differences meet every velocity, acceleration and jerk limit. Variables x = [z_3 … z_{N−4}]:
+// z_k = (c_k − c⁰_k) / s per DOF (the deviation from the warm start in units of one warm-start
+// knot interval at the DOF's speed limit). Constraints per knot 1 … N − 4: the RCM row
+// |r|² / (ρ b)² ≤ 1 and the clearance row d / kClearanceScale ≥ target / kClearanceScale.
 class TrajectoryNlp final : public Ipopt::TNLP {
  public:
   TrajectoryNlp(const PlanningProblem& problem, const Setup& setup)
@@ -141,29 +147,22 @@ class TrajectoryNlp final : public Ipopt::TNLP {
         setup_(setup),
         dofs_(setup.warm.dofs()),
         points_(setup.warm.points()),
-        variables_((points_ - 6) * dofs_ + 1),
-        control_(setup.warm.control),
-        h_(setup.warm.h) {
-    for (int order = 1; order <= 3; ++order) {
-      for (int k = 0; k + order < points_; ++k) {
-        bool touches_free = false;
-        for (int j = 0; j <= order; ++j) touches_free |= IsFree(k + j, points_);
-        if (!touches_free) continue;  // a difference of fixed points only: constant zero
-        for (int i = 0; i < dofs_; ++i) rows_.push_back({order, k, i});
-      }
-    }
-    // The Lagrangian Hessian's lower triangle: control points up to three apart touch (the jerk
-    // term) — all DOF pairs up to two apart (a knot's RCM block), the same DOF three apart — and
-    // τ touches everything.
+        variables_((points_ - 6) * dofs_),
+        control_(setup.warm.control) {
+    // The Lagrangian Hessian's lower triangle: the same DOF up to three control points apart
+    // (the jerk term), all DOF pairs up to two apart (a knot's RCM block).
     band_ = 3 * dofs_;
     hessian_slot_.assign(static_cast<std::size_t>(variables_) * (band_ + 1), -1);
-    for (int v1 = 0; v1 + 1 < variables_; ++v1) {
+    for (int v1 = 0; v1 < variables_; ++v1) {
       for (int v2 = std::max(0, v1 - band_); v2 <= v1; ++v2) {
         const int apart = v1 / dofs_ - v2 / dofs_;
-        if (apart <= 2 || v1 % dofs_ == v2 % dofs_) AddHessianSlot(v1, v2);
+        if (apart <= 2 || v1 % dofs_ == v2 % dofs_) {
+          HessianSlot(v1, v2) = static_cast<int>(hessian_rows_.size());
+          hessian_rows_.push_back(v1);
+          hessian_cols_.push_back(v2);
+        }
       }
     }
-    for (int v2 = 0; v2 < variables_; ++v2) AddHessianSlot(variables_ - 1, v2);
     knots_.resize(LastKnot(points_) + 1);
     for (KnotValues& v : knots_) {
       v.J.setZero(3, dofs_);
@@ -172,21 +171,16 @@ class TrajectoryNlp final : public Ipopt::TNLP {
     }
   }
 
-  [[nodiscard]] int difference_rows() const { return static_cast<int>(rows_.size()); }
   [[nodiscard]] int knot_rows() const { return 2 * (LastKnot(points_) - FirstKnot() + 1); }
   [[nodiscard]] bool finalized() const { return finalized_; }
-  [[nodiscard]] SplineTrajectory solution() const { return {control_, h_}; }
+  [[nodiscard]] SplineTrajectory solution() const { return {control_, setup_.warm.h}; }
   [[nodiscard]] double objective() const { return objective_; }
 
   bool get_nlp_info(Index& n, Index& m, Index& nnz_jac_g, Index& nnz_h_lag,
                     IndexStyleEnum& index_style) override {
     n = variables_;
-    m = difference_rows() + knot_rows();
+    m = knot_rows();
     nnz_jac_g = 0;
-    for (const DifferenceRow& row : rows_) {
-      for (int j = 0; j <= row.order; ++j) nnz_jac_g += IsFree(row.k + j, points_) ? 1 : 0;
-      ++nnz_jac_g;  // τ
-    }
     for (int q = FirstKnot(); q <= LastKnot(points_); ++q) {
       for (int j = 0; j < 3; ++j) nnz_jac_g += IsFree(q + j, points_) ? 2 * dofs_ : 0;
     }
@@ -195,24 +189,18 @@ class TrajectoryNlp final : public Ipopt::TNLP {
     return true;
   }
 
-  bool get_bounds_info(Index n, Number* x_l, Number* x_u, Index m, Number* g_l,
+  bool get_bounds_info(Index, Number* x_l, Number* x_u, Index m, Number* g_l,
                        Number* g_u) override {
     const DofLimits& l = problem_.limits();
     for (int p = 3; p <= points_ - 4; ++p) {
       for (int i = 0; i < dofs_; ++i) {
         const double c0 = setup_.warm.control(i, p);
-        x_l[Var(p, i)] = (l.lower[i] - c0) / setup_.scale[i];
-        x_u[Var(p, i)] = (l.upper[i] - c0) / setup_.scale[i];
+        const double reach = setup_.trust[i];
+        x_l[Var(p, i)] = std::max(l.lower[i] - c0, -reach) / setup_.scale[i];
+        x_u[Var(p, i)] = std::min(l.upper[i] - c0, reach) / setup_.scale[i];
       }
     }
-    const double h0 = setup_.warm.h;
-    x_l[n - 1] = kMinSpacing / h0;
-    x_u[n - 1] = std::max(kMaxSpacing, h0) / h0;
     int row = 0;
-    for (; row < difference_rows(); ++row) {
-      g_l[row] = -1.0;
-      g_u[row] = 1.0;
-    }
     for (int q = FirstKnot(); q <= LastKnot(points_); ++q) {
       g_l[row] = -kNoBound;
       g_u[row] = 1.0;
@@ -228,53 +216,43 @@ class TrajectoryNlp final : public Ipopt::TNLP {
                           bool init_lambda, Number*) override {
     if (!init_x || init_z || init_lambda) return false;
     std::fill(x, x + n, 0.0);
-    x[n - 1] = 1.0;
     return true;
   }
 
   bool eval_f(Index, const Number* x, bool, Number& obj_value) override {
     Update(x);
-    const Eigen::VectorXd& jerk = setup_.limit[3];
-    double jerk_sum = 0.0;
-    for (int k = 0; k + 3 < points_; ++k) {
-      const Eigen::VectorXd d3 = Difference(3, k);
-      jerk_sum += d3.cwiseQuotient(jerk).squaredNorm();
-    }
     double deviation = 0.0;
     for (int p = 3; p <= points_ - 4; ++p) {
       deviation +=
           (control_.col(p) - setup_.warm.control.col(p)).cwiseQuotient(setup_.range).squaredNorm();
     }
-    obj_value = jerk_sum / std::pow(h_, 5) + setup_.time_weight * (points_ - 3) * h_ +
-                setup_.path_weight * deviation;
+    obj_value = JerkSum(control_, setup_.jerk) / setup_.jerk_norm + setup_.path_weight * deviation;
     return true;
   }
 
   bool eval_grad_f(Index n, const Number* x, bool, Number* grad_f) override {
     Update(x);
     std::fill(grad_f, grad_f + n, 0.0);
-    const Eigen::VectorXd& jerk = setup_.limit[3];
-    const double h5 = std::pow(h_, 5);
-    double jerk_sum = 0.0;
+    const Eigen::VectorXd& jerk = setup_.jerk;
     for (int k = 0; k + 3 < points_; ++k) {
       const Eigen::VectorXd d3 = Difference(3, k);
-      jerk_sum += d3.cwiseQuotient(jerk).squaredNorm();
       for (int i = 0; i < dofs_; ++i) {
-        const double t = 2.0 * d3[i] / (jerk[i] * jerk[i] * h5);
+        const double t = 2.0 * d3[i] / (jerk[i] * jerk[i] * setup_.jerk_norm);
         for (int j = 0; j < 4; ++j) {
-          if (IsFree(k + j, points_)) grad_f[Var(k + j, i)] += t * kDifference[3][j] * setup_.scale[i];
+          if (IsFree(k + j, points_)) {
+            grad_f[Var(k + j, i)] += t * kDifference[3][j] * setup_.scale[i];
+          }
         }
       }
     }
     for (int p = 3; p <= points_ - 4; ++p) {
       for (int i = 0; i < dofs_; ++i) {
         const double r = setup_.range[i];
-        grad_f[Var(p, i)] += 2.0 * setup_.path_weight * (control_(i, p) - setup_.warm.control(i, p)) *
-                             setup_.scale[i] / (r * r);
+        grad_f[Var(p, i)] += 2.0 * setup_.path_weight *
+                             (control_(i, p) - setup_.warm.control(i, p)) * setup_.scale[i] /
+                             (r * r);
       }
     }
-    grad_f[n - 1] =
-        (-5.0 * jerk_sum / (h5 * h_) + setup_.time_weight * (points_ - 3)) * setup_.warm.h;
     return true;
   }
 
@@ -282,7 +260,6 @@ class TrajectoryNlp final : public Ipopt::TNLP {
     Update(x);
     EvaluateKnots();
     int row = 0;
-    for (const DifferenceRow& r : rows_) g[row++] = Difference(r.order, r.k)[r.dof] / Unit(r);
     const double rcm2 = setup_.rcm_target * setup_.rcm_target;
     for (int q = FirstKnot(); q <= LastKnot(points_); ++q) {
       g[row++] = knots_[q].r.squaredNorm() / rcm2;
@@ -291,21 +268,11 @@ class TrajectoryNlp final : public Ipopt::TNLP {
     return row == m;
   }
 
-  bool eval_jac_g(Index n, const Number* x, bool, Index, Index nele_jac, Index* iRow, Index* jCol,
+  bool eval_jac_g(Index, const Number* x, bool, Index, Index nele_jac, Index* iRow, Index* jCol,
                   Number* values) override {
     int e = 0;
     if (values == nullptr) {
       int row = 0;
-      for (const DifferenceRow& r : rows_) {
-        for (int j = 0; j <= r.order; ++j) {
-          if (!IsFree(r.k + j, points_)) continue;
-          iRow[e] = row;
-          jCol[e++] = Var(r.k + j, r.dof);
-        }
-        iRow[e] = row;
-        jCol[e++] = n - 1;
-        ++row;
-      }
       for (int q = FirstKnot(); q <= LastKnot(points_); ++q) {
         for (int c = 0; c < 2; ++c) {
           for (int j = 0; j < 3; ++j) {
@@ -322,15 +289,6 @@ class TrajectoryNlp final : public Ipopt::TNLP {
     }
     Update(x);
     EvaluateKnots();
-    for (const DifferenceRow& r : rows_) {
-      const double unit = Unit(r);
-      const double per_z = setup_.scale[r.dof] / unit;
-      for (int j = 0; j <= r.order; ++j) {
-        if (IsFree(r.k + j, points_)) values[e++] = kDifference[r.order][j] * per_z;
-      }
-      // d/dτ of Δ / (limit h^o), h = h₀ τ.
-      values[e++] = -r.order * Difference(r.order, r.k)[r.dof] / unit * setup_.warm.h / h_;
-    }
     const double rcm2 = setup_.rcm_target * setup_.rcm_target;
     for (int q = FirstKnot(); q <= LastKnot(points_); ++q) {
       const KnotValues& v = knots_[q];
@@ -348,12 +306,12 @@ class TrajectoryNlp final : public Ipopt::TNLP {
     return e == nele_jac;
   }
 
-  // The exact Hessian of the objective and of the limit rows; for the RCM rows the Gauss–Newton
-  // term 2 JᵀJ (their residual is below the bound, tens of µm, so the rest is small); none for
-  // the clearance rows (a distance field has no useful second derivative). Ipopt takes it as the
-  // Hessian; what is left out only slows its convergence near active clearance rows.
-  bool eval_h(Index n, const Number* x, bool, Number obj_factor, Index, const Number* lambda,
-              bool, Index nele_hess, Index* iRow, Index* jCol, Number* values) override {
+  // The objective's Hessian (constant: the jerk and deviation terms are quadratic); for the
+  // RCM rows the Gauss–Newton term 2 JᵀJ (their residual is below the bound, tens of µm, so
+  // the rest is small); none for the clearance rows (a distance field has no useful second
+  // derivative). What is left out only slows Ipopt's convergence near active rows.
+  bool eval_h(Index, const Number* x, bool, Number obj_factor, Index, const Number* lambda, bool,
+              Index nele_hess, Index* iRow, Index* jCol, Number* values) override {
     if (values == nullptr) {
       for (std::size_t e = 0; e < hessian_rows_.size(); ++e) {
         iRow[e] = hessian_rows_[e];
@@ -363,70 +321,45 @@ class TrajectoryNlp final : public Ipopt::TNLP {
     }
     Update(x);
     std::fill(values, values + nele_hess, 0.0);
-    const int tau = n - 1;
-    const double h0 = setup_.warm.h;
-    const Eigen::VectorXd& jerk = setup_.limit[3];
-    // Jerk term Σ (Δ³c)² / (j² h⁵).
-    double jerk_sum = 0.0;
+    const Eigen::VectorXd& jerk = setup_.jerk;
     for (int k = 0; k + 3 < points_; ++k) {
-      const Eigen::VectorXd d3 = Difference(3, k);
       for (int i = 0; i < dofs_; ++i) {
-        const double j2 = jerk[i] * jerk[i], s = setup_.scale[i];
-        jerk_sum += d3[i] * d3[i] / j2;
+        const double s = setup_.scale[i];
+        const double w = obj_factor * 2.0 * s * s / (jerk[i] * jerk[i] * setup_.jerk_norm);
         for (int a = 0; a < 4; ++a) {
           if (!IsFree(k + a, points_)) continue;
-          const int va = Var(k + a, i);
-          for (int b = 0; b < 4; ++b) {
-            if (!IsFree(k + b, points_) || Var(k + b, i) > va) continue;
-            AddHessian(values, va, Var(k + b, i),
-                       obj_factor * 2.0 * s * s * kDifference[3][a] * kDifference[3][b] /
-                           (j2 * std::pow(h_, 5)));
+          for (int b = 0; b <= a; ++b) {
+            if (!IsFree(k + b, points_)) continue;
+            AddHessian(values, Var(k + a, i), Var(k + b, i),
+                       w * kDifference[3][a] * kDifference[3][b]);
           }
-          AddHessian(values, tau, va,
-                     obj_factor * -10.0 * d3[i] * s * kDifference[3][a] * h0 /
-                         (j2 * std::pow(h_, 6)));
         }
       }
     }
-    AddHessian(values, tau, tau, obj_factor * 30.0 * jerk_sum * h0 * h0 / std::pow(h_, 7));
-    // Deviation term.
     for (int p = 3; p <= points_ - 4; ++p) {
       for (int i = 0; i < dofs_; ++i) {
         const double s = setup_.scale[i], r = setup_.range[i];
-        AddHessian(values, Var(p, i), Var(p, i), obj_factor * 2.0 * setup_.path_weight * s * s / (r * r));
+        AddHessian(values, Var(p, i), Var(p, i),
+                   obj_factor * 2.0 * setup_.path_weight * s * s / (r * r));
       }
     }
-    // Limit rows Δ / (limit h^o): linear in z, curved in τ.
-    int row = 0;
-    for (const DifferenceRow& r : rows_) {
-      const double l = lambda[row++];
-      if (l == 0.0) continue;
-      const double limit = setup_.limit[r.order][r.dof], o = r.order;
-      for (int a = 0; a <= r.order; ++a) {
-        if (!IsFree(r.k + a, points_)) continue;
-        AddHessian(values, tau, Var(r.k + a, r.dof),
-                   l * kDifference[r.order][a] * setup_.scale[r.dof] * -o * h0 /
-                       (limit * std::pow(h_, o + 1)));
-      }
-      AddHessian(values, tau, tau,
-                 l * Difference(r.order, r.k)[r.dof] * o * (o + 1) * h0 * h0 /
-                     (limit * std::pow(h_, o + 2)));
-    }
-    // RCM rows, Gauss–Newton.
     EvaluateKnots();
     const double rcm2 = setup_.rcm_target * setup_.rcm_target;
+    int row = 0;
     for (int q = FirstKnot(); q <= LastKnot(points_); ++q, row += 2) {
       const double l = lambda[row];
       if (l == 0.0) continue;
       const Eigen::MatrixXd JtJ = knots_[q].J.transpose() * knots_[q].J;
       for (int a = 0; a < 3; ++a) {
         if (!IsFree(q + a, points_)) continue;
-        for (int b = 0; b < 3; ++b) {
+        for (int b = 0; b <= a; ++b) {
           if (!IsFree(q + b, points_)) continue;
           for (int i = 0; i < dofs_; ++i) {
             for (int j = 0; j < dofs_; ++j) {
               const int va = Var(q + a, i), vb = Var(q + b, j);
               if (vb > va) continue;
+              // For a > b every entry lies below the diagonal and its mirror (b, a) above:
+              // the lower triangle takes each once.
               AddHessian(values, va, vb,
                          l * 2.0 * kKnotWeights[a] * kKnotWeights[b] * setup_.scale[i] *
                              setup_.scale[j] * JtJ(i, j) / rcm2);
@@ -438,8 +371,8 @@ class TrajectoryNlp final : public Ipopt::TNLP {
     return true;
   }
 
-  void finalize_solution(Ipopt::SolverReturn, Index, const Number* x, const Number*,
-                         const Number*, Index, const Number*, const Number*, Number obj_value,
+  void finalize_solution(Ipopt::SolverReturn, Index, const Number* x, const Number*, const Number*,
+                         Index, const Number*, const Number*, Number obj_value,
                          const Ipopt::IpoptData*, Ipopt::IpoptCalculatedQuantities*) override {
     Update(x);
     objective_ = obj_value;
@@ -449,26 +382,12 @@ class TrajectoryNlp final : public Ipopt::TNLP {
  private:
   [[nodiscard]] int Var(int point, int dof) const { return (point - 3) * dofs_ + dof; }
 
-  // Where entry (v1, v2), v1 ≥ v2, of the Hessian's lower triangle is kept (τ's row apart).
+  // Where entry (v1, v2), v1 ≥ v2, of the Hessian's lower triangle is kept.
   int& HessianSlot(int v1, int v2) {
     return hessian_slot_[static_cast<std::size_t>(v1) * (band_ + 1) + (v1 - v2)];
   }
-  void AddHessianSlot(int v1, int v2) {
-    if (v1 == variables_ - 1) {
-      tau_slot_.push_back(static_cast<int>(hessian_rows_.size()));
-    } else {
-      HessianSlot(v1, v2) = static_cast<int>(hessian_rows_.size());
-    }
-    hessian_rows_.push_back(v1);
-    hessian_cols_.push_back(v2);
-  }
   void AddHessian(Number* values, int v1, int v2, double value) {
-    values[v1 == variables_ - 1 ? tau_slot_[v2] : HessianSlot(v1, v2)] += value;
-  }
-
-  // limit · h^order: a difference row's unit at the current h.
-  [[nodiscard]] double Unit(const DifferenceRow& r) const {
-    return setup_.limit[r.order][r.dof] * std::pow(h_, r.order);
+    values[HessianSlot(v1, v2)] += value;
   }
 
   [[nodiscard]] Eigen::VectorXd Difference(int order, int k) const {
@@ -477,7 +396,7 @@ class TrajectoryNlp final : public Ipopt::TNLP {
     return d;
   }
 
-  // Control points and h from x; the knots' values go stale when x changed. Compared by value:
+  // Control points from x; the knots' values go stale when x changed. Compared by value:
   // Ipopt's new_x says the same, but this does not depend on which call saw it first.
   void Update(const Number* x) {
     if (!last_x_.empty() && std::equal(last_x_.begin(), last_x_.end(), x)) return;
@@ -487,7 +406,6 @@ class TrajectoryNlp final : public Ipopt::TNLP {
         control_(i, p) = setup_.warm.control(i, p) + setup_.scale[i] * x[Var(p, i)];
       }
     }
-    h_ = setup_.warm.h * x[variables_ - 1];
     knots_fresh_ = false;
   }
 
@@ -505,13 +423,11 @@ class TrajectoryNlp final : public Ipopt::TNLP {
   const PlanningProblem& problem_;
   const Setup& setup_;
   const int dofs_, points_, variables_;
-  std::vector<DifferenceRow> rows_;
   Eigen::MatrixXd control_;
-  double h_;
   std::vector<double> last_x_;
   std::vector<KnotValues> knots_;
   int band_ = 0;
-  std::vector<int> hessian_slot_, tau_slot_, hessian_rows_, hessian_cols_;
+  std::vector<int> hessian_slot_, hessian_rows_, hessian_cols_;
   Eigen::VectorXd point_;
   bool knots_fresh_ = false;
   bool finalized_ = false;
@@ -602,14 +518,13 @@ struct Violation {
   const double slack = strict ? 1e-6 : 0.0;
   for (int order = 1; order <= 3; ++order) {
     for (int i = 0; i < dofs; ++i) {
-      const double limit = setup.limit[order][i];
+      const double limit = order == 1 ? l.velocity[i] : order == 2 ? l.acceleration[i] : l.jerk[i];
       consider(bounds[order][i] / limit - 1.0 - slack, [&] {
         const auto [name, unit] = DofNameAndUnit(i);
-        return fmt::format("the {} limit of {} is exceeded ({:.4g} {}{} > {:.4g} {}{})",
-                           kKinds[order], name,
-                           PlanningProblem::DofToFileUnits(i, bounds[order][i]), unit,
-                           kPerTime[order], PlanningProblem::DofToFileUnits(i, limit), unit,
-                           kPerTime[order]);
+        return fmt::format(
+            "the {} limit of {} is exceeded ({:.4g} {}{} > {:.4g} {}{})", kKinds[order], name,
+            PlanningProblem::DofToFileUnits(i, bounds[order][i]), unit, kPerTime[order],
+            PlanningProblem::DofToFileUnits(i, limit), unit, kPerTime[order]);
       });
     }
   }
@@ -669,10 +584,10 @@ void CheckArguments(const PlanningProblem& problem, const std::vector<Configurat
   }
   for (std::size_t k = 0; k < path.size(); ++k) {
     if (path[k].size() != problem.dofs()) {
-      throw std::invalid_argument(fmt::format(
-          "trajectory optimizer: path configuration {} has {} values; {} expected (the "
-          "problem's degrees of freedom)",
-          k, path[k].size(), problem.dofs()));
+      throw std::invalid_argument(
+          fmt::format("trajectory optimizer: path configuration {} has {} values; {} expected (the "
+                      "problem's degrees of freedom)",
+                      k, path[k].size(), problem.dofs()));
     }
     if (!path[k].allFinite()) {
       throw std::invalid_argument(
@@ -687,18 +602,16 @@ void CheckArguments(const PlanningProblem& problem, const std::vector<Configurat
     throw std::invalid_argument(fmt::format(
         "trajectory optimizer: rcm_fraction = {}; expected in (0, 1]", options.rcm_fraction));
   }
-  if (!(options.clearance_buffer >= 0.0) || !(options.time_weight >= 0.0) ||
-      !(options.path_weight >= 0.0)) {
+  if (!(options.clearance_buffer >= 0.0) || !(options.path_weight >= 0.0)) {
     throw std::invalid_argument(fmt::format(
-        "trajectory optimizer: clearance_buffer = {} m, time_weight = {}, path_weight = {}; "
-        "each expected ≥ 0",
-        options.clearance_buffer, options.time_weight, options.path_weight));
+        "trajectory optimizer: clearance_buffer = {} m, path_weight = {}; each expected ≥ 0",
+        options.clearance_buffer, options.path_weight));
   }
   if (!(options.tolerance > 0.0) || !(options.max_time > 0.0) || options.max_iterations < 0) {
-    throw std::invalid_argument(fmt::format(
-        "trajectory optimizer: tolerance = {}, max_time = {} s, max_iterations = {}; "
-        "positive values expected",
-        options.tolerance, options.max_time, options.max_iterations));
+    throw std::invalid_argument(
+        fmt::format("trajectory optimizer: tolerance = {}, max_time = {} s, max_iterations = {}; "
+                    "positive values expected",
+                    options.tolerance, options.max_time, options.max_iterations));
   }
 }
 
@@ -709,7 +622,8 @@ void CheckArguments(const PlanningProblem& problem, const std::vector<Configurat
   const DofLimits& l = problem.limits();
   const int dofs = problem.dofs(), points = options.control_points;
   Eigen::MatrixXd waypoints(dofs, static_cast<Eigen::Index>(path.size()));
-  for (std::size_t k = 0; k < path.size(); ++k) waypoints.col(static_cast<Eigen::Index>(k)) = path[k];
+  for (std::size_t k = 0; k < path.size(); ++k)
+    waypoints.col(static_cast<Eigen::Index>(k)) = path[k];
   Setup s;
   // Arc length in seconds at each DOF's speed limit: the control points spread by time.
   s.warm = SplineTrajectory::Through(waypoints, l.velocity, points, 1.0);
@@ -720,29 +634,32 @@ void CheckArguments(const PlanningProblem& problem, const std::vector<Configurat
     s.warm.control.col(points - 1 - c) = path.back();
   }
   const double h_limits = SpacingForLimits(s.warm, l);
-  // A path that does not move: any short spacing; the optimizer shortens it further.
-  s.warm.h = std::clamp(kWarmStartSafety * h_limits, 1e-3, std::max(kMaxSpacing, h_limits));
+  // A path that does not move: any short spacing (the solution's is set by the limits anyway).
+  s.warm.h = std::clamp(h_limits, 1e-3, std::max(kMaxSpacing, h_limits));
   // One unit of z is what the DOF moves in one warm-start knot interval at its speed limit: the
   // velocity rows' derivatives are then O(1), the others a few.
   s.scale = l.velocity * s.warm.h;
   // θ4 turns ±720°: its full range would make its deviation count for nothing.
   s.range = (l.upper - l.lower).cwiseMin(2.0 * std::numbers::pi);
-  s.limit = {Eigen::VectorXd(), l.velocity, l.acceleration, l.jerk};
+  s.jerk = l.jerk;
+  // A trust region about the planner's path, which is collision-free: the optimizer smooths
+  // it, it does not re-plan it. 0.1 rad moves a tool point 1 mm at 10 mm from the RCM;
+  // insertion and stage 1 mm.
+  s.trust.resize(dofs);
+  for (int i = 0; i < dofs; ++i) s.trust[i] = (i == kD3 || i >= kArmDofs) ? 1e-3 : 0.1;
+  s.jerk_norm = std::max(JerkSum(s.warm.control, s.jerk), 1e-300);
   s.rcm_target = options.rcm_fraction * problem.rcm_bound();
-  s.time_weight = options.time_weight;
   s.path_weight = options.path_weight;
-  // The ends are fixed: where they have less clearance than the buffer, the knots near them
-  // may keep half of theirs, ramping up to the buffer over a tenth of the knots (the first knot
-  // lies within a jerk-limited step of the start, so it cannot gain much).
+  // Each knot keeps the buffer above its margin, or half the margin distance the warm start
+  // has there where that is less (near a fixed end, or where the planner's path passes an
+  // obstacle closely): the warm start then meets every row, and Ipopt starts feasible. The
+  // path's edges were checked continuously, so along them the motion is valid; validation
+  // checks the optimized curve between the knots.
   const double buffer = options.clearance_buffer;
-  const double from_start = std::clamp(0.5 * problem.MarginDistance(path.front()), 0.0, buffer);
-  const double from_goal = std::clamp(0.5 * problem.MarginDistance(path.back()), 0.0, buffer);
-  const double ramp = std::max(1.0, 0.1 * (points - 3));
   s.clearance_target.assign(points - 2, buffer);
   for (int q = FirstKnot(); q <= LastKnot(points); ++q) {
-    const double a = std::min(1.0, q / ramp), b = std::min(1.0, (points - 3 - q) / ramp);
-    s.clearance_target[q] = std::min(from_start + (buffer - from_start) * a,
-                                     from_goal + (buffer - from_goal) * b);
+    const double warm = problem.MarginDistance(s.warm.KnotPoint(q));
+    if (std::isfinite(warm)) s.clearance_target[q] = std::clamp(0.5 * warm, 0.0, buffer);
   }
   return s;
 }
@@ -768,6 +685,9 @@ OptimizerResult OptimizeTrajectory(const PlanningProblem& problem,
   o->SetIntegerValue("max_iter", options.max_iterations);
   o->SetNumericValue("tol", options.tolerance);
   o->SetNumericValue("max_cpu_time", options.max_time);
+  // Near-optimal is enough: the trajectory's safety is its constraints, not its optimality.
+  o->SetNumericValue("acceptable_tol", 1e-3);
+  o->SetIntegerValue("acceptable_iter", 3);
 
   OptimizerResult result;
   result.trajectory = setup.warm;
@@ -784,23 +704,46 @@ OptimizerResult OptimizeTrajectory(const PlanningProblem& problem,
   }
   SplineTrajectory& t = result.trajectory;
   const DofLimits& l = problem.limits();
-  const bool solved =
-      status == Ipopt::Solve_Succeeded || status == Ipopt::Solved_To_Acceptable_Level;
-  if (solved) {
-    // Ipopt meets the inequalities within its tolerance. Honour the position limits exactly,
-    // and stretch time by the little the limits are exceeded: that changes no point of the
-    // curve (so no knot's RCM error or clearance), only the speeds along it.
-    for (int p = 0; p < t.points(); ++p) {
-      t.control.col(p) = t.control.col(p).cwiseMax(l.lower).cwiseMin(l.upper);
-    }
-    t.h *= std::max(1.0, SpacingForLimits(t, l) / t.h);
+  // Honour the position limits exactly (Ipopt keeps bounds within its tolerance), then time:
+  // the least knot spacing at which the control points' differences meet every velocity,
+  // acceleration and jerk limit — by the convex hull, everywhere on the curve. Scaling time
+  // changes no point of the curve (so no knot's RCM error or clearance), only the speeds.
+  for (int p = 0; p < t.points(); ++p) {
+    t.control.col(p) = t.control.col(p).cwiseMax(l.lower).cwiseMin(l.upper);
   }
-  const Violation contract = WorstViolation(problem, setup, t, true);
-  if (solved && contract.amount <= 0.0) {
+  t.h = std::max(SpacingForLimits(t, l) * (1.0 + 1e-9), 1e-6);
+  const bool converged =
+      status == Ipopt::Solve_Succeeded || status == Ipopt::Solved_To_Acceptable_Level;
+  // Stopped by its iteration or time budget, Ipopt's last iterate is still a trajectory: when
+  // it meets every constraint of the contract it is used (smooth, if not the smoothest).
+  const bool stopped =
+      status == Ipopt::Maximum_Iterations_Exceeded || status == Ipopt::Maximum_CpuTime_Exceeded;
+  Violation contract = WorstViolation(problem, setup, t, true);
+  if ((converged || (stopped && nlp->finalized())) && contract.amount <= 0.0) {
     result.success = true;
-  } else if (solved) {
+    if (!converged) {
+      result.message =
+          "Ipopt: " + Spaced(result.status) + " — its last iterate meets every constraint";
+    }
+  }
+  // Never slower than the warm start when that meets the contract too (a solution that bends
+  // hard around an obstacle must go slowly, and the spline through the path's corners may be
+  // the better trajectory then), and the warm start rather than nothing when Ipopt fails.
+  SplineTrajectory warm = setup.warm;
+  warm.h = std::max(SpacingForLimits(warm, l) * (1.0 + 1e-9), 1e-6);
+  if ((!result.success || warm.duration() < t.duration()) &&
+      WorstViolation(problem, setup, warm, true).amount <= 0.0) {
+    result.message = result.success
+                         ? "the warm start is faster than Ipopt's solution and meets every "
+                           "constraint"
+                         : "Ipopt: " + Spaced(result.status) +
+                               " — the warm start (the spline through the path) meets every "
+                               "constraint and is used";
+    result.success = true;
+    t = warm;
+  } else if (!result.success && converged) {
     result.message = "the solution breaks a constraint: " + contract.what;
-  } else {
+  } else if (!result.success) {
     const Violation target = WorstViolation(problem, setup, t, false);
     result.message = "Ipopt: " + Spaced(result.status) + " — ";
     if (target.amount > kViolationTolerance) {

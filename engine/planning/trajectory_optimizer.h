@@ -13,7 +13,6 @@ namespace sclera {
 /// How the trajectory optimizer weighs and stops.
 struct OptimizerOptions {
   int control_points = 100;  ///< N: the spline's control points ("knots"), ≥ 8
-  double time_weight = 1.0;  ///< weight of the duration T [1/s] against the jerk term
   /// Weight of the squared deviation of the control points from the initial path (each DOF
   /// scaled by its range), against the jerk term.
   double path_weight = 1e-2;
@@ -22,7 +21,7 @@ struct OptimizerOptions {
   double clearance_buffer = 20e-6;
   /// The RCM error the optimizer keeps below the bound, as a fraction of it.
   double rcm_fraction = 0.9;
-  int max_iterations = 300;
+  int max_iterations = 100;
   double tolerance = 1e-6;  ///< Ipopt's tol (scaled problem)
   double max_time = 5.0;    ///< [s] Ipopt's max_cpu_time
   bool verbose = false;     ///< Ipopt's output (print_level 5); quiet otherwise

@@ -12,13 +12,13 @@ namespace sclera {
 
 /// One breach of the safety contract found in a sampled trajectory.
 struct TrajectoryViolation {
-  double t = 0.0;     ///< [s]
-  std::string kind;   ///< "position", "velocity", "acceleration", "rcm", "clearance", "motion",
-                      ///< "not_finite"
-  std::string what;   ///< the DOF's file name ("d3_mm") or the label ("iris")
-  double value = 0.0; ///< in the file unit of `what` (deg, mm, deg/s, mm/s, …; mm for rcm and
-                      ///< clearance)
-  double limit = 0.0; ///< the bound it broke, same unit
+  double t = 0.0;      ///< [s]
+  std::string kind;    ///< "position", "velocity", "acceleration", "rcm", "clearance", "motion",
+                       ///< "not_finite"
+  std::string what;    ///< the DOF's file name ("d3_mm") or the label ("iris")
+  double value = 0.0;  ///< in the file unit of `what` (deg, mm, deg/s, mm/s, …; mm for rcm and
+                       ///< clearance)
+  double limit = 0.0;  ///< the bound it broke, same unit
   /// "at t = 1.234 s: d3_mm velocity 15.9 > 15.36 mm/s".
   [[nodiscard]] std::string Describe() const;
 };
@@ -34,16 +34,16 @@ struct LabelClearanceSummary {
 /// What validation found: valid only when no violation.
 struct ValidationResult {
   bool valid = true;
-  std::vector<TrajectoryViolation> violations;  ///< the first of each kind and DOF/label
-  double max_rcm_error = 0.0;                   ///< over the samples [m]
-  std::vector<LabelClearanceSummary> clearance; ///< every obstacle label present in the model
+  std::vector<TrajectoryViolation> violations;     ///< the first of each kind and DOF/label
+  double max_rcm_error = 0.0;                      ///< over the samples [m]
+  std::vector<LabelClearanceSummary> clearance;    ///< every obstacle label present in the model
   Eigen::VectorXd max_velocity, max_acceleration;  ///< |·| per DOF over the samples (SI)
   int samples = 0;
 };
 
 /// The safety contract (DESIGN.md) at every sample: position, velocity and acceleration limits
-/// (relative tolerance 1e-9), RCM error ≤ the problem's bound, every obstacle label's margin, finite
-/// values; then a continuous check of the motion between consecutive samples
+/// (relative tolerance 1e-9), RCM error ≤ the problem's bound, every obstacle label's margin,
+/// finite values; then a continuous check of the motion between consecutive samples
 /// (PlanningProblem::CheckMotion). Each label's least clearance is found exactly over the samples
 /// by branch and bound on coarse samples (a Lipschitz bound of the tool's motion between them),
 /// then refined sample by sample where it could be least.

@@ -13,6 +13,9 @@
 namespace sclera {
 
 namespace {
+
+// Lipschitz constant of the trilinear distance field along any line (see Coarse): √3.
+constexpr double kLipschitz = 1.7320508075688772;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
 fcl::Transform3d ToFcl(const RigidTransform& X) {
@@ -141,12 +144,15 @@ ToolCollisionChecker::SegmentSearch ToolCollisionChecker::Coarse(const Eigen::Ve
       if (labels.contains(x)) s.only = x;
     }
   }
-  // The distance is 1-Lipschitz along the segment: from a sample of value v, nothing within
-  // arc length h can be below v − h. For validity (a finite `stop`) that is sphere tracing:
-  // steps of v − stop. For the minimum, steps of (v − best) + max(|v| / 4, 1 µm): long where the
-  // value is far above the best so far, short near it.
-  // The certified lower bound comes from consecutive samples: between arcs a0 < a1 with values
-  // v0, v1, a 1-Lipschitz function stays above (v0 + v1 − (a1 − a0)) / 2.
+  // The distance field is the trilinear interpolant of Euclidean distances at the grid's
+  // nodes: each of its partial derivatives is a blend of node differences over a cell, at most 1
+  // in size, so along the segment it is L-Lipschitz with L = √3 (not 1: across a cell's
+  // diagonal it can fall faster than the point moves). From a sample of value v nothing within
+  // arc length h is below v − L h. For validity (a finite `stop`) that is sphere tracing: steps
+  // of (v − stop) / L. For the minimum, steps of (v − best) / L + max(|v| / 4, 1 µm): long where
+  // the value is far above the best so far, short near it. The certified lower bound comes from
+  // consecutive samples: between arcs a0 < a1 with values v0, v1, an L-Lipschitz function stays
+  // above (v0 + v1 − L (a1 − a0)) / 2.
   constexpr double kMinStep = 0.25e-6, kMinSample = 1e-6;
   const bool validity = stop > -kInf;
   double arc = 0.0, previous_arc = 0.0, previous = kInf;
@@ -160,13 +166,14 @@ ToolCollisionChecker::SegmentSearch ToolCollisionChecker::Coarse(const Eigen::Ve
     }
     s.lower_bound = std::min(s.lower_bound, v);
     if (std::isfinite(previous) && std::isfinite(v)) {
-      s.lower_bound = std::min(s.lower_bound, 0.5 * (previous + v - (arc - previous_arc)));
+      s.lower_bound =
+          std::min(s.lower_bound, 0.5 * (previous + v - kLipschitz * (arc - previous_arc)));
     }
     if (!std::isfinite(v) || s.value < stop || arc >= s.length) break;
     const double step =
-        std::min(s.length - arc,
-                 validity ? std::max(v - stop, kMinStep)
-                          : std::max(v - s.value, 0.0) + std::max(0.25 * std::abs(v), kMinSample));
+        std::min(s.length - arc, validity ? std::max((v - stop) / kLipschitz, kMinStep)
+                                          : std::max(v - s.value, 0.0) / kLipschitz +
+                                                std::max(0.25 * std::abs(v), kMinSample));
     if (arc == s.arc) s.bracket = step;
     previous = v;
     previous_arc = arc;
@@ -380,7 +387,8 @@ MotionCheck ToolCollisionChecker::CheckMotion(const CalibratedArm& arm, const Jo
     if (s >= 1.0) break;
     // The next pose may move no part farther than the clearance left (25 % kept for the
     // path's curvature between the two poses).
-    const double allowed = 0.8 * (d - 0.5 * tolerance);
+    // A part moving by δ changes the distance field by up to L δ (Coarse).
+    const double allowed = 0.8 * (d - 0.5 * tolerance) / kLipschitz;
     // As far as the clearance allows: from the rest of the motion, halved until it fits
     // (poses are cheap; clearance evaluations are not).
     step = 1.0 - s;

@@ -51,15 +51,21 @@ void ExpectSafe(const PlanningProblem& problem, const TrajectorySamples& s, doub
 }
 
 // A random solvable problem of the plain scene: a valid start and a valid goal configuration's
-// tip.
+// tip. Configurations the continuous check cannot leave at all (the certified clearance bound
+// already below its tolerance: a margin distance of a micrometre or less) are redrawn: under
+// the contract no motion starts or ends there.
 std::optional<PlanningProblem> RandomProblem(const test::PlanningScene& scene, std::mt19937_64& rng,
                                              double rcm_bound = 50e-6, bool stage = false) {
-  const PlanningProblem probe = scene.Problem(Configuration::Zero(4), Eigen::Vector3d::Zero(),
-                                              rcm_bound, stage);
-  const auto a = test::RandomValidConfiguration(probe, rng);
-  const auto b = test::RandomValidConfiguration(probe, rng);
-  if (!a || !b) return std::nullopt;
-  return scene.Problem(a->head<4>(), probe.ToolPose(*b).translation(), rcm_bound, stage);
+  const PlanningProblem probe =
+      scene.Problem(Configuration::Zero(4), Eigen::Vector3d::Zero(), rcm_bound, stage);
+  for (int draw = 0; draw < 100; ++draw) {
+    const auto a = test::RandomValidConfiguration(probe, rng);
+    const auto b = test::RandomValidConfiguration(probe, rng);
+    if (!a || !b) return std::nullopt;
+    if (!probe.CheckMotion(*a, *a).valid || !probe.CheckMotion(*b, *b).valid) continue;
+    return scene.Problem(a->head<4>(), probe.ToolPose(*b).translation(), rcm_bound, stage);
+  }
+  return std::nullopt;
 }
 
 TEST(MotionPlanner, PlansOptimizesAndValidatesAroundAPost) {
@@ -120,10 +126,11 @@ TEST(MotionPlanner, InfeasibleGoalsSayWhy) {
   const PlanningProblem probe = scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero());
   const auto a = test::RandomValidConfiguration(probe, rng);
   ASSERT_TRUE(a);
-  // In the iris (0.2 mm under its surface, 3.5 mm from the apex).
-  const double x = 3.5 * kMm, y = 0.0;
-  const Eigen::Vector3d in_iris(x, y, test::PlanningScene::IrisAnterior(x, y) + 0.2 * kMm);
-  const MotionPlan iris = PlanMotion(scene->Problem(*a, in_iris));
+  // In the iris (0.1 mm under its surface, on a tool line of the arm).
+  const std::optional<Eigen::Vector3d> in_iris =
+      test::TipInIris(scene->Problem(*a, Eigen::Vector3d::Zero()), 0.1 * kMm);
+  ASSERT_TRUE(in_iris.has_value());
+  const MotionPlan iris = PlanMotion(scene->Problem(*a, *in_iris));
   EXPECT_EQ(iris.status, PlanStatus::kGoalInvalid) << iris.message;
   EXPECT_FALSE(iris.message.empty());
   const MotionPlan far = PlanMotion(scene->Problem(*a, Eigen::Vector3d(0, 30 * kMm, 0)));
@@ -149,10 +156,10 @@ TEST(MotionPlanner, ReplansAfterTheEyeMovedAndKeepsEveryConstraint) {
     for (int it = 0; it < 8; ++it) {
       Eigen::Matrix<double, 3, Eigen::Dynamic> J;
       const Eigen::Vector3d r = probe.RcmResidual(start, &J);
-      start.tail<3>() += Eigen::Matrix3d(J.rightCols<3>()).completeOrthogonalDecomposition().solve(-r);
+      start.tail<3>() +=
+          Eigen::Matrix3d(J.rightCols<3>()).completeOrthogonalDecomposition().solve(-r);
     }
-    const PlanningProblem p =
-        scene->Problem(start, probe.ToolPose(*b).translation(), bound, true);
+    const PlanningProblem p = scene->Problem(start, probe.ToolPose(*b).translation(), bound, true);
     if (p.IsValid(start) && !p.GoalConfigurations().empty()) problem = p;
   }
   ASSERT_TRUE(problem);
@@ -181,9 +188,9 @@ TEST(MotionPlanner, ReplansAfterTheEyeMovedAndKeepsEveryConstraint) {
   // on the moved goal.
   const TrajectorySamples rest = again.segments[1].samples;
   ExpectSafe(moved, rest, bound);
-  EXPECT_LT((moved.ToolPose(rest.q.col(rest.size() - 1)).translation() - moved.goal().p_M_tip)
-                .norm(),
-            moved.goal().tolerance);
+  EXPECT_LT(
+      (moved.ToolPose(rest.q.col(rest.size() - 1)).translation() - moved.goal().p_M_tip).norm(),
+      moved.goal().tolerance);
   EXPECT_LT((moved.goal().p_M_tip - X_MnewM * problem->goal().p_M_tip).norm(), 1e-12);
 }
 

@@ -51,8 +51,7 @@ TEST(SplineTrajectory, DerivativesAreThoseOfThePosition) {
 TEST(SplineTrajectory, ControlPointBoundsHoldEverywhere) {
   for (std::uint64_t seed = 2; seed < 8; ++seed) {
     const SplineTrajectory s = RandomSpline(seed, 4, 20, 0.02);
-    const Eigen::VectorXd vb = s.VelocityBound(), ab = s.AccelerationBound(),
-                          jb = s.JerkBound();
+    const Eigen::VectorXd vb = s.VelocityBound(), ab = s.AccelerationBound(), jb = s.JerkBound();
     for (double t = 0.0; t <= s.duration(); t += 1e-4) {
       Eigen::VectorXd v, a, j;
       s.Evaluate(t, nullptr, &v, &a, &j);
@@ -96,7 +95,8 @@ TEST(SplineTrajectory, SamplesAtTheRateEndOnTheLastInstant) {
   ASSERT_EQ(samples.size(), 88);
   EXPECT_DOUBLE_EQ(samples.t.front(), 0.0);
   EXPECT_DOUBLE_EQ(samples.t.back(), s.duration());
-  for (int k = 1; k + 1 < samples.size(); ++k) EXPECT_NEAR(samples.t[k] - samples.t[k - 1], 1e-3, 1e-12);
+  for (int k = 1; k + 1 < samples.size(); ++k)
+    EXPECT_NEAR(samples.t[k] - samples.t[k - 1], 1e-3, 1e-12);
   Eigen::VectorXd q;
   s.Evaluate(0.05, &q);
   EXPECT_LT((samples.q.col(50) - q).norm(), 1e-12);

@@ -15,6 +15,8 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // Posts rise from the iris to this far below the endothelium (a slit of aqueous the model
 // needs between two surfaces): for the tool, a wall.
 constexpr double kPostGap = 0.02 * kMm;
+// The iris' thickness under a post (the model's hidden-iris thickness elsewhere).
+constexpr double kIrisThickness = 0.45 * kMm;
 
 bool InPost(const std::vector<Post>& posts, double x, double y) {
   for (const Post& p : posts) {
@@ -94,6 +96,10 @@ std::unique_ptr<PlanningScene> MakeAnteriorScene(const SceneOptions& options) {
   GeometricSurface ca{"cornea_anterior", std::vector<float>(scan.grid.size())};
   GeometricSurface cp{"cornea_posterior", std::vector<float>(scan.grid.size())};
   GeometricSurface ia{"iris_anterior", std::vector<float>(scan.grid.size())};
+  // A post is iris down to the iris' own posterior surface: one solid obstacle.
+  GeometricSurface ip{
+      "iris_posterior",
+      std::vector<float>(scan.grid.size(), std::numeric_limits<float>::quiet_NaN())};
   GeometricSurface la{"lens_anterior", std::vector<float>(scan.grid.size())};
   for (std::int64_t j = 0; j < scan.grid.ny; ++j) {
     for (std::int64_t i = 0; i < scan.grid.nx; ++i) {
@@ -102,14 +108,18 @@ std::unique_ptr<PlanningScene> MakeAnteriorScene(const SceneOptions& options) {
       ca.z[n] = static_cast<float>(PlanningScene::CorneaAnterior(x, y));
       cp.z[n] = static_cast<float>(PlanningScene::CorneaPosterior(x, y));
       double iris = PlanningScene::IrisAnterior(x, y);
-      if (InPost(options.posts, x, y)) iris = PlanningScene::CorneaPosterior(x, y) + kPostGap;
+      if (InPost(options.posts, x, y)) {
+        const double floor = std::isfinite(iris) ? iris : 3.4 * kMm;
+        ip.z[n] = static_cast<float>(floor + kIrisThickness);
+        iris = PlanningScene::CorneaPosterior(x, y) + kPostGap;
+      }
       ia.z[n] = static_cast<float>(iris);
       const double r2 = x * x + y * y;
       la.z[n] = std::isfinite(iris) ? std::numeric_limits<float>::quiet_NaN()
                                     : static_cast<float>(3.5 * kMm + r2 / (2.0 * 10.0 * kMm));
     }
   }
-  scan.surfaces = {ca, cp, ia, la};
+  scan.surfaces = {ca, cp, ia, ip, la};
   AnatomyOptions anatomy;
   anatomy.build_octree = false;
   anatomy.margins[static_cast<int>(Tissue::kCornea)] = options.cornea_margin;
@@ -150,6 +160,33 @@ std::optional<Configuration> RandomValidConfiguration(const PlanningProblem& pro
       x[i] = lo + u(rng) * (hi - lo);
     }
     if (problem.IsValid(x)) return x;
+  }
+  return std::nullopt;
+}
+
+std::optional<Eigen::Vector3d> TipInIris(const PlanningProblem& problem, double depth) {
+  // θ1 and θ2 over their limits; along each tool line the first d3 (10 µm steps) whose tip is
+  // `depth` under the iris' anterior surface, at least 0.3 mm outside the pupil's edge.
+  const DofLimits& l = problem.limits();
+  Configuration x = problem.start();
+  constexpr int kSteps = 24;
+  for (int a = 0; a <= kSteps; ++a) {
+    for (int b = 0; b <= kSteps; ++b) {
+      x[kTheta1] = l.lower[kTheta1] + (l.upper[kTheta1] - l.lower[kTheta1]) * a / kSteps;
+      x[kTheta2] = l.lower[kTheta2] + (l.upper[kTheta2] - l.lower[kTheta2]) * b / kSteps;
+      for (double d3 = 1e-3; d3 < 12e-3; d3 += 10e-6) {
+        x[kD3] = d3;
+        const Eigen::Vector3d p = problem.ToolPose(x).translation();
+        const double iris = PlanningScene::IrisAnterior(p.x(), p.y());
+        if (std::hypot(p.x(), p.y()) < 2.8e-3 || !std::isfinite(iris)) continue;
+        if (p.z() < iris + depth) continue;
+        // Only the tip in the iris: the same tool line 0.5 mm shallower keeps every margin.
+        Configuration shallower = x;
+        shallower[kD3] -= 0.5e-3;
+        if (problem.IsValid(shallower)) return p;
+        break;
+      }
+    }
   }
   return std::nullopt;
 }

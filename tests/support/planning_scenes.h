@@ -70,4 +70,9 @@ struct PlanningScene {
                                                                     std::mt19937_64& rng,
                                                                     int tries = 20000);
 
+/// A tip `depth` under the iris' anterior surface that the arm reaches (found along its tool
+/// lines by forward kinematics, so an IK solution exists by construction), or nullopt.
+[[nodiscard]] std::optional<Eigen::Vector3d> TipInIris(const PlanningProblem& problem,
+                                                       double depth);
+
 }  // namespace sclera::test
