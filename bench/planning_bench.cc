@@ -83,8 +83,11 @@ void BM_Replan(benchmark::State& state) {
     start.tail<3>() +=
         Eigen::Matrix3d(J.rightCols<3>()).completeOrthogonalDecomposition().solve(-r);
   }
+  // The goal: b's tip with the stage where the start has it (reachable from there).
+  Configuration goal = *b;
+  goal.tail<3>() = start.tail<3>();
   const PlanningProblem problem =
-      scene->Problem(start, probe.ToolPose(*b).translation(), 20e-6, true);
+      scene->Problem(start, probe.ToolPose(goal).translation(), 20e-6, true);
   const MotionPlan first = PlanMotion(problem);
   const TrajectorySamples s = first.Samples();
   const Configuration stopped = s.size() > 0 ? Configuration(s.q.col(s.size() / 2)) : start;
@@ -99,6 +102,10 @@ void BM_Replan(benchmark::State& state) {
     benchmark::DoNotOptimize(plan.status);
   }
   state.counters["first_ok"] = first.ok() ? 1 : 0;
+  if (!first.ok())
+    state.SetLabel("first plan: " + first.message);
+  else if (!plan.ok())
+    state.SetLabel("re-plan: " + plan.message);
   state.counters["ok"] = plan.ok() ? 1 : 0;
   if (plan.ok()) {
     state.counters["duration_s"] = plan.duration();

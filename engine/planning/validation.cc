@@ -1,8 +1,11 @@
 #include "engine/planning/validation.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
+#include <optional>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -54,6 +57,7 @@ ValidationResult ValidateTrajectory(const PlanningProblem& problem,
     r.violations.push_back({t, kind, what, value, limit});
   };
   constexpr double kRel = 1e-9;
+  std::vector<double> bound(samples.size(), -kInf), rcm_error(samples.size(), kInf);
   for (int k = 0; k < samples.size(); ++k) {
     const double t = samples.t[k];
     const Configuration x = samples.q.col(k);
@@ -87,17 +91,31 @@ ValidationResult ValidateTrajectory(const PlanningProblem& problem,
     }
     const double rcm = problem.RcmError(x);
     r.max_rcm_error = std::max(r.max_rcm_error, rcm);
+    rcm_error[k] = rcm;
     if (rcm > problem.rcm_bound()) report(t, "rcm", "rcm_mm", rcm * 1e3, problem.rcm_bound() * 1e3);
+    const RigidTransform X = problem.ToolPose(x);
+    bound[k] = problem.checker().MarginDistanceBound(X);
     Tissue label = Tissue::kUnknown;
-    if (!problem.checker().IsValid(problem.ToolPose(x), &label)) {
+    // The certified bound is below the true margin distance: only where it is negative can the
+    // sample break a margin, and the exact check decides.
+    if (!(bound[k] >= 0.0) && !problem.checker().IsValid(X, &label)) {
       const double d = problem.MarginDistance(x, &label);
       report(t, "clearance", std::string(ToString(label)),
              (d + problem.checker().model().margin(label)) * 1e3,
              problem.checker().model().margin(label) * 1e3);
     }
   }
-  // Between the samples.
+  // Between the samples: any tool point moves at most δ along the chord between two samples, so
+  // the margin distance there stays above (b_k + b_{k+1} − L δ) / 2 (the distance field is
+  // √3-Lipschitz) and the RCM error below max(e_k, e_{k+1}) + δ / 2. Only an interval those
+  // bounds do not clear goes to the continuous check.
+  constexpr double kLipschitz = 1.7320508075688772;
   for (int k = 0; k + 1 < samples.size() && r.valid; ++k) {
+    const double delta = ToolMotionBound(samples.q.col(k + 1) - samples.q.col(k));
+    const bool clear =
+        0.5 * (bound[k] + bound[k + 1] - kLipschitz * delta) >= 0.0 &&
+        std::max(rcm_error[k], rcm_error[k + 1]) + 0.5 * delta <= problem.rcm_bound();
+    if (clear) continue;
     const MotionCheck m = problem.CheckMotion(samples.q.col(k), samples.q.col(k + 1));
     if (!m.valid) {
       const double t = samples.t[k] + m.s * (samples.t[k + 1] - samples.t[k]);
@@ -116,6 +134,8 @@ ValidationResult ValidateTrajectory(const PlanningProblem& problem,
   for (std::size_t c = 0; c < coarse.size(); ++c) {
     checker.Clearance(problem.ToolPose(samples.q.col(coarse[c])), &at[c]);
   }
+  // Every sample's clearances, computed once when some label's search needs them.
+  std::vector<std::optional<std::array<LabelClearance, kNumTissues>>> fine(samples.size());
   for (const Tissue label : checker.model().labels()) {
     if (!checker.obstacles().contains(label)) continue;
     LabelClearanceSummary s;
@@ -135,10 +155,13 @@ ValidationResult ValidateTrajectory(const PlanningProblem& problem,
       const double lower = std::min(at[c][li].clearance, at[c + 1][li].clearance) - 0.5 * motion;
       if (!(lower < s.min_clearance)) continue;
       for (int k = coarse[c] + 1; k < coarse[c + 1]; ++k) {
-        std::array<LabelClearance, kNumTissues> all;
-        checker.Clearance(problem.ToolPose(samples.q.col(k)), &all);
-        if (all[li].clearance < s.min_clearance) {
-          s.min_clearance = all[li].clearance;
+        std::optional<std::array<LabelClearance, kNumTissues>>& all = fine[k];
+        if (!all) {
+          all.emplace();
+          checker.Clearance(problem.ToolPose(samples.q.col(k)), &*all);
+        }
+        if ((*all)[li].clearance < s.min_clearance) {
+          s.min_clearance = (*all)[li].clearance;
           s.t = samples.t[k];
         }
       }

@@ -255,6 +255,10 @@ double ToolCollisionChecker::MarginDistance(const RigidTransform& X_MT, Tissue* 
   return s.value;
 }
 
+double ToolCollisionChecker::MarginDistanceBound(const RigidTransform& X_MT) const {
+  return Least(X_MT, obstacles_, true, nullptr, nullptr, nullptr, false).lower_bound;
+}
+
 double ToolCollisionChecker::MarginDistance(const RigidTransform& X_MT, Tissue* nearest,
                                             LabelClearance* least) const {
   int part = -1;

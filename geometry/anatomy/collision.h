@@ -82,6 +82,9 @@ class ToolCollisionChecker {
   /// allocation.
   [[nodiscard]] double MarginDistance(const RigidTransform& X_MT, Tissue* nearest,
                                       LabelClearance* least) const;
+  /// A certified lower bound of MarginDistance (the Lipschitz bound between the search's
+  /// samples): no part comes closer than this to any obstacle label's margin. No allocation.
+  [[nodiscard]] double MarginDistanceBound(const RigidTransform& X_MT) const;
   /// Batch forms for planners: `valid[k]` / `distance[k]` for `poses[k]` (spans of equal size).
   /// No allocation.
   /// @throws std::invalid_argument when the sizes differ.
