@@ -58,6 +58,7 @@ void BM_OptimizeTrajectory(benchmark::State& state) {
           .translation());
   OptimizerOptions options;
   options.control_points = static_cast<int>(state.range(0));
+  options.limited_memory = state.range(1) != 0;
   OptimizerResult r;
   for (auto _ : state) {
     r = OptimizeTrajectory(problem, m.path, options);
@@ -69,7 +70,13 @@ void BM_OptimizeTrajectory(benchmark::State& state) {
   state.counters["tip_move_mm"] = m.tip_distance * 1e3;
 }
 
-BENCHMARK(BM_OptimizeTrajectory)->Arg(100)->Unit(benchmark::kMillisecond)->UseRealTime();
+// Second argument: 0 the exact Hessian of the objective (Gauss–Newton for the RCM rows), 1 Ipopt's
+// limited-memory approximation.
+BENCHMARK(BM_OptimizeTrajectory)
+    ->Args({100, 0})
+    ->Args({100, 1})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 }  // namespace
 }  // namespace sclera

@@ -389,6 +389,19 @@ class MotionValidator : public ob::MotionValidator {
         manifold_(manifold) {}
 
   [[nodiscard]] bool checkMotion(const ob::State* s1, const ob::State* s2) const override {
+    // Most motions a tree search tries are invalid: a few discrete checks along a straight
+    // motion reject most of them at a fraction of the continuous check's cost. They only ever
+    // reject (an invalid configuration on the motion makes it invalid); acceptance is the
+    // continuous check's alone.
+    if (manifold_ == nullptr) {
+      const Configuration a = access_.Get(s1), b = access_.Get(s2);
+      for (const double f : {0.5, 0.25, 0.75}) {
+        if (!problem_.IsValid(a + f * (b - a))) {
+          ++invalid_;
+          return false;
+        }
+      }
+    }
     std::pair<ob::State*, double> unused(nullptr, 0.0);
     return checkMotion(s1, s2, unused);
   }
@@ -490,7 +503,9 @@ std::unique_ptr<OmplProblem> MakeOmplProblem(const PlanningProblem& problem,
   for (int i = 0; i < n; ++i) {
     bounds.setLow(static_cast<unsigned int>(i), lo[i]);
     bounds.setHigh(static_cast<unsigned int>(i), hi[i]);
-    joints->setDimensionName(static_cast<unsigned int>(i), PlanningProblem::DofFileName(i));
+    // Named for what OMPL's coordinate is: the DOF in seconds of travel at its speed limit.
+    const std::string file = PlanningProblem::DofFileName(i);
+    joints->setDimensionName(static_cast<unsigned int>(i), file.substr(0, file.rfind('_')) + "_s");
   }
   joints->setBounds(bounds);
 
