@@ -402,31 +402,51 @@ class MotionValidator : public ob::MotionValidator {
         }
       }
     }
-    std::pair<ob::State*, double> unused(nullptr, 0.0);
-    return checkMotion(s1, s2, unused);
+    return Motion(s1, s2, nullptr);
   }
 
   [[nodiscard]] bool checkMotion(const ob::State* s1, const ob::State* s2,
                                  std::pair<ob::State*, double>& last_valid) const override {
+    return Motion(s1, s2, &last_valid);
+  }
+
+ private:
+  // The motion's check; `last_valid` (when wanted) receives the last valid state before a
+  // failure and its fraction of the motion.
+  [[nodiscard]] bool Motion(const ob::State* s1, const ob::State* s2,
+                            std::pair<ob::State*, double>* last_valid) const {
     bool reached = true;
     const std::vector<Configuration> pieces = Pieces(manifold_, access_, s1, s2, &reached);
     const int n = static_cast<int>(pieces.size()) - 1;
+    // Every piece's end first (cheap, and what rejects most motions), then the pieces
+    // continuously.
+    int first_invalid = n;
+    for (int k = 0; k < n; ++k) {
+      if (!problem_.IsValid(pieces[k + 1])) {
+        first_invalid = k;
+        break;
+      }
+    }
+    if (first_invalid < n && last_valid == nullptr) {
+      ++invalid_;
+      return false;
+    }
     for (int k = 0; k < n; ++k) {
       double s = 0.0;  // how far along piece k the motion is known valid
-      bool ok = problem_.IsValid(pieces[k + 1]);
+      bool ok = k != first_invalid;
       if (ok) {
         const MotionCheck m = problem_.CheckMotion(pieces[k], pieces[k + 1]);
         ok = m.valid;
         s = m.s;
       }
       if (!ok) {
-        SetLastValid(pieces, k, s, n + (reached ? 0 : 1), &last_valid);
+        if (last_valid != nullptr) SetLastValid(pieces, k, s, n + (reached ? 0 : 1), last_valid);
         ++invalid_;
         return false;
       }
     }
     if (!reached) {
-      SetLastValid(pieces, n, 0.0, n + 1, &last_valid);
+      if (last_valid != nullptr) SetLastValid(pieces, n, 0.0, n + 1, last_valid);
       ++invalid_;
       return false;
     }
@@ -434,7 +454,6 @@ class MotionValidator : public ob::MotionValidator {
     return true;
   }
 
- private:
   // The last valid state before the failure at fraction s of piece k (of `count` pieces).
   void SetLastValid(const std::vector<Configuration>& pieces, int k, double s, int count,
                     std::pair<ob::State*, double>* last_valid) const {
