@@ -21,28 +21,6 @@ namespace {
 
 constexpr double kMm = 1e-3;
 
-// A configuration putting the tip on p that the continuous check can leave, or nullopt.
-std::optional<Configuration> Leavable(const test::PlanningScene& scene, const Eigen::Vector3d& p) {
-  const PlanningProblem problem = scene.Problem(Configuration::Zero(4), p);
-  for (const Configuration& x : problem.GoalConfigurations()) {
-    if (problem.CheckMotion(x, x).valid) return x;
-  }
-  return std::nullopt;
-}
-
-// A tip on the horizontal ray from the incision at `azimuth`, `reach` from it, at the first
-// depth in the chamber a leavable configuration reaches.
-std::optional<Eigen::Vector3d> TipOnRay(const test::PlanningScene& scene, double azimuth,
-                                        double reach) {
-  const Eigen::Vector3d& c = scene.p_M_incision;
-  for (double z = 2.6 * kMm; z < 3.45 * kMm; z += 0.05 * kMm) {
-    const Eigen::Vector3d p(c.x() + reach * std::cos(azimuth), c.y() + reach * std::sin(azimuth),
-                            z);
-    if (Leavable(scene, p)) return p;
-  }
-  return std::nullopt;
-}
-
 int Run(const std::filesystem::path& out, int runs) {
   std::filesystem::create_directories(out);
   struct Scene {
@@ -66,13 +44,13 @@ int Run(const std::filesystem::path& out, int runs) {
   }
   for (const Scene& s : scenes) {
     const auto scene = test::MakeAnteriorScene(s.options);
-    const std::optional<Eigen::Vector3d> a = TipOnRay(*scene, s.from, s.reach);
-    const std::optional<Eigen::Vector3d> b = TipOnRay(*scene, s.to, s.reach);
+    const std::optional<Eigen::Vector3d> a = test::TipOnRay(*scene, s.from, s.reach);
+    const std::optional<Eigen::Vector3d> b = test::TipOnRay(*scene, s.to, s.reach);
     if (!a || !b) {
       std::fprintf(stderr, "planner_arena: no start or goal in the %s scene\n", s.name.c_str());
       return 1;
     }
-    const PlanningProblem problem = scene->Problem(*Leavable(*scene, *a), *b);
+    const PlanningProblem problem = scene->Problem(*test::LeavableReaching(*scene, *a), *b);
     PlannerBenchmarkOptions o;
     o.planners = {"RRTConnect", "KPIECE1", "BKPIECE1", "LazyPRM", "BiEST", "PRM"};
     o.runs = runs;

@@ -5,6 +5,7 @@
 //
 //   build/bench/planning_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 
+#include <optional>
 #include <random>
 
 #include <benchmark/benchmark.h>
@@ -66,6 +67,38 @@ void BM_PlanOptimizeValidate(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_PlanOptimizeValidate)->Unit(benchmark::kMillisecond);
+
+// Around a post standing in front of the incision (the straight motion is blocked): the
+// planner's search, the optimizer and the validation all do real work.
+void BM_PlanAroundAPost(benchmark::State& state) {
+  test::SceneOptions o;
+  o.posts = {{-2.0e-3, 0.0, 0.4e-3}};
+  const auto scene = test::MakeAnteriorScene(o);
+  const std::optional<Eigen::Vector3d> a = test::TipOnRay(*scene, -0.36, 4.3e-3);
+  const std::optional<Eigen::Vector3d> b = test::TipOnRay(*scene, 0.36, 4.3e-3);
+  if (!a || !b) {
+    state.SkipWithError("no start or goal beside the post");
+    return;
+  }
+  const PlanningProblem problem = scene->Problem(*test::LeavableReaching(*scene, *a), *b);
+  MotionPlan plan;
+  for (auto _ : state) {
+    plan = PlanMotion(problem);
+    benchmark::DoNotOptimize(plan.status);
+  }
+  state.counters["ok"] = plan.ok() ? 1 : 0;
+  if (plan.ok()) {
+    state.counters["tip_distance_mm"] = (*b - *a).norm() * 1e3;
+    state.counters["duration_s"] = plan.duration();
+    state.counters["plan_ms"] = plan.plan_time * 1e3;
+    state.counters["optimize_ms"] = plan.optimize_time * 1e3;
+    state.counters["validate_ms"] = plan.validate_time * 1e3;
+    state.counters["waypoints"] = static_cast<double>(plan.path.size());
+  } else {
+    state.SetLabel(plan.message);
+  }
+}
+BENCHMARK(BM_PlanAroundAPost)->Unit(benchmark::kMillisecond);
 
 void BM_Replan(benchmark::State& state) {
   test::SceneOptions o;

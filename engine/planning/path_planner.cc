@@ -902,6 +902,19 @@ PathResult PlanPath(const PlanningProblem& problem, const PathPlannerOptions& op
     return result;
   }
 
+  // The straight motion first: when it keeps the contract to a goal configuration, no search
+  // can do better than that one edge.
+  for (const Configuration& g : goals.configurations) {
+    if (!options.straight_first) break;
+    const Clock::time_point t_direct = Clock::now();
+    if (problem.CheckMotion(problem.start(), g).valid) {
+      result.plan_time = Seconds(t_direct);
+      result.status = PlanStatus::kSolved;
+      result.waypoints = {problem.start(), g};
+      return result;
+    }
+  }
+
   OmplSession session(options.seed);
   try {
     const std::unique_ptr<OmplProblem> p =

@@ -40,6 +40,9 @@ struct PathPlannerOptions {
   /// Collision checking resolution of OMPL's discrete motion check, as a fraction of the space's
   /// extent; the final path is checked continuously (PlanningProblem::CheckMotion) anyway.
   double check_resolution = 0.002;
+  /// Try the straight motion to each goal configuration before any search: when it keeps the
+  /// contract it is the path (no OMPL planner runs).
+  bool straight_first = true;
 };
 
 /// A path: configurations from the start to a goal configuration, each edge valid by

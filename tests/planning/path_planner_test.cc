@@ -316,6 +316,20 @@ TEST(PathPlanner, TheSameSeedGivesTheSamePath) {
   }
 }
 
+TEST(PathPlanner, AFreeStraightMotionIsThePath) {
+  // Where the straight motion to the goal keeps the contract, it is the path: two waypoints,
+  // whatever the planner.
+  const auto scene = test::MakeAnteriorScene();
+  const std::optional<Eigen::Vector3d> a = TipOnRay(*scene, -0.2, 4.0 * kMm, Depths());
+  const std::optional<Eigen::Vector3d> b = TipOnRay(*scene, -0.1, 4.0 * kMm, Depths());
+  ASSERT_TRUE(a && b);
+  const PlanningProblem problem = scene->Problem(*Reaching(*scene, *a), *b);
+  ASSERT_TRUE(problem.CheckMotion(problem.start(), problem.GoalConfigurations().front()).valid);
+  const PathResult r = PlanPath(problem);
+  ExpectValidPath(problem, r);
+  EXPECT_EQ(r.waypoints.size(), 2u);
+}
+
 TEST(PathPlanner, EveryListedPlannerRuns) {
   // An easy problem (the straight motion is free) for every planner by name: none may fail to
   // construct or crash, and those that stop at their first solution find one.
@@ -335,6 +349,7 @@ TEST(PathPlanner, EveryListedPlannerRuns) {
     PathPlannerOptions options;
     options.planner = name;
     options.time_budget = 0.3;
+    options.straight_first = false;  // the planner itself must find it
     const PathResult r = PlanPath(problem, options);
     EXPECT_EQ(r.planner, name);
     EXPECT_TRUE(r.status == PlanStatus::kSolved || r.status == PlanStatus::kTimeout)

@@ -191,4 +191,23 @@ std::optional<Eigen::Vector3d> TipInIris(const PlanningProblem& problem, double 
   return std::nullopt;
 }
 
+std::optional<Configuration> LeavableReaching(const PlanningScene& scene,
+                                              const Eigen::Vector3d& p_M) {
+  const PlanningProblem problem = scene.Problem(Configuration::Zero(4), p_M);
+  for (const Configuration& x : problem.GoalConfigurations()) {
+    if (problem.CheckMotion(x, x).valid) return x;
+  }
+  return std::nullopt;
+}
+
+std::optional<Eigen::Vector3d> TipOnRay(const PlanningScene& scene, double azimuth, double reach) {
+  const Eigen::Vector3d& c = scene.p_M_incision;
+  for (double z = 2.6 * kMm; z < 3.45 * kMm; z += 0.05 * kMm) {
+    const Eigen::Vector3d p(c.x() + reach * std::cos(azimuth), c.y() + reach * std::sin(azimuth),
+                            z);
+    if (LeavableReaching(scene, p)) return p;
+  }
+  return std::nullopt;
+}
+
 }  // namespace sclera::test

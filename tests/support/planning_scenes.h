@@ -75,4 +75,14 @@ struct PlanningScene {
 [[nodiscard]] std::optional<Eigen::Vector3d> TipInIris(const PlanningProblem& problem,
                                                        double depth);
 
+/// A configuration putting the tip on p_M that the continuous check can leave (IK, both θ2
+/// branches), or nullopt.
+[[nodiscard]] std::optional<Configuration> LeavableReaching(const PlanningScene& scene,
+                                                            const Eigen::Vector3d& p_M);
+
+/// A tip on the horizontal ray from the incision at `azimuth` (rad from +x), `reach` from it,
+/// at the first depth from 2.6 mm to 3.45 mm (50 µm steps) a leavable configuration reaches.
+[[nodiscard]] std::optional<Eigen::Vector3d> TipOnRay(const PlanningScene& scene, double azimuth,
+                                                      double reach);
+
 }  // namespace sclera::test
