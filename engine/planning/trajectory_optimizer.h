@@ -25,8 +25,8 @@ struct OptimizerOptions {
   double tolerance = 1e-6;  ///< Ipopt's tol (scaled problem)
   double max_time = 5.0;    ///< [s] Ipopt's max_cpu_time
   bool verbose = false;     ///< Ipopt's output (print_level 5); quiet otherwise
-  /// Ipopt's limited-memory (L-BFGS) Hessian instead of the exact Hessian of the objective and
-  /// the limit rows (Gauss–Newton for the RCM rows): converges far more slowly on the jerk term.
+  /// Ipopt's limited-memory (L-BFGS) Hessian instead of the exact Hessian of the objective
+  /// (Gauss–Newton for the RCM rows): far slower on the jerk term (planning_optimizer_bench).
   bool limited_memory = false;
 };
 
@@ -42,16 +42,25 @@ struct OptimizerResult {
 };
 
 /// Direct transcription of the motion over a uniform cubic B-spline of N control points
-/// (SplineTrajectory), solved by Ipopt (TNLP; exact first derivatives, limited-memory Hessian,
-/// MUMPS). Variables: the free control points (the first three fixed at the start, the last three
-/// at the path's end, so the motion starts and ends at rest) and the knot spacing h. Minimizes
-/// ∫ jerk² (each DOF scaled by its jerk limit) + time_weight · T + path_weight · deviation from
-/// the initial path. Constraints: position limits (bounds on the control points), velocity,
-/// acceleration and jerk limits on the control points' differences (so, by the convex hull,
-/// everywhere on the curve), RCM error ≤ rcm_fraction · bound and clearance ≥ margin +
-/// clearance_buffer at every knot point (exact gradients through the distance field). Warm-started
-/// from `path` (SplineTrajectory::Through, with h from the slowest DOF's limits). Ipopt's output
-/// stays quiet unless `verbose`.
+/// (SplineTrajectory), solved by Ipopt (TNLP; exact first derivatives; MUMPS). Variables: the
+/// free control points (the first three fixed at the start, the last three at the path's end, so
+/// the motion starts and ends at rest), within a trust region about the warm start (0.1 rad,
+/// 1 mm) and the position limits. Minimizes Σ (Δ³c / jerk limit)² (the squared jerk at the
+/// spacing, a constant factor) + path_weight · deviation from the path. Constraints at every
+/// knot point: RCM error ≤ rcm_fraction · bound, clearance ≥ margin + clearance_buffer (or half
+/// the warm start's margin distance there where that is less), with exact gradients through the
+/// distance field. The Hessian: exact for the objective, Gauss–Newton for the RCM rows
+/// (`limited_memory`: Ipopt's L-BFGS instead).
+///
+/// Time is then set exactly rather than optimized inside the NLP: the least knot spacing at which
+/// the control points' differences keep every velocity, acceleration and jerk limit, which by the
+/// convex hull holds everywhere on the curve. (With the spacing a variable, a time term only
+/// moves the spacing, which the limits fix anyway; and the NLP converges far more slowly.) A
+/// result slower than the warm start — the spline through the path, timed the same way — gives
+/// way to the warm start when that meets the constraints; so does a failed solve. Warm-started
+/// from `path` (SplineTrajectory::Through). Ipopt's output stays quiet unless `verbose`.
+/// @throws std::invalid_argument for a path of fewer than 2 configurations or of the wrong size,
+///         fewer than 8 control points, or options out of range.
 [[nodiscard]] OptimizerResult OptimizeTrajectory(const PlanningProblem& problem,
                                                  const std::vector<Configuration>& path,
                                                  const OptimizerOptions& options = {});
