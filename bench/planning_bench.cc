@@ -109,13 +109,7 @@ void BM_Replan(benchmark::State& state) {
   std::mt19937_64 rng(23);
   auto a = test::RandomValidConfiguration(probe, rng);
   auto b = test::RandomValidConfiguration(probe, rng);
-  Configuration start = *a;
-  for (int it = 0; it < 8; ++it) {
-    Eigen::Matrix<double, 3, Eigen::Dynamic> J;
-    const Eigen::Vector3d r = probe.RcmResidual(start, &J);
-    start.tail<3>() +=
-        Eigen::Matrix3d(J.rightCols<3>()).completeOrthogonalDecomposition().solve(-r);
-  }
+  const Configuration start = Recentred(probe, *a);
   // The goal: b's tip with the stage where the start has it (reachable from there).
   Configuration goal = *b;
   goal.tail<3>() = start.tail<3>();

@@ -1,4 +1,5 @@
 add_library(sclera_geometry
+  io/text_file.cc
   io/units.cc
   io/yaml_reader.cc
   kinematics/calibrated_arm.cc

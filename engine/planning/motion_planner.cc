@@ -36,21 +36,6 @@ SplineTrajectory StraightMotion(const PlanningProblem& problem, const Configurat
   return s;
 }
 
-// The stage reading that puts the tool line of x through the incision (joints held): Gauss–
-// Newton on the RCM residual over the stage's three axes (its Jacobian has rank 2: the minimum-
-// norm step moves the stage perpendicular to the tool axis only).
-Configuration Recentred(const PlanningProblem& problem, Configuration x) {
-  for (int it = 0; it < 8; ++it) {
-    Eigen::Matrix<double, 3, Eigen::Dynamic> J;
-    const Eigen::Vector3d r = problem.RcmResidual(x, &J);
-    if (r.norm() < 1e-10) break;
-    const Eigen::Matrix3d Js = J.rightCols<kStageDofs>();
-    const Eigen::Vector3d step = Js.completeOrthogonalDecomposition().solve(-r);
-    x.tail<kStageDofs>() += step;
-  }
-  return x;
-}
-
 MotionPlan Failed(PlanStatus status, std::string message) {
   MotionPlan p;
   p.status = status;
@@ -59,6 +44,17 @@ MotionPlan Failed(PlanStatus status, std::string message) {
 }
 
 }  // namespace
+
+Configuration Recentred(const PlanningProblem& problem, Configuration x) {
+  for (int it = 0; it < 8; ++it) {
+    Eigen::Matrix<double, 3, Eigen::Dynamic> J;
+    const Eigen::Vector3d r = problem.RcmResidual(x, &J);
+    if (r.norm() < 1e-10) break;
+    const Eigen::Matrix3d Js = J.rightCols<kStageDofs>();
+    x.tail<kStageDofs>() -= Js.completeOrthogonalDecomposition().solve(r);
+  }
+  return x;
+}
 
 double MotionPlan::duration() const {
   double d = 0.0;

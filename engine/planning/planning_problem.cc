@@ -214,13 +214,7 @@ PlanningProblem::Violation PlanningProblem::Check(const Configuration& x, Tissue
   return Violation::kNone;
 }
 
-namespace {
-
-// An upper bound on how far the tool line's distance from a fixed point can change over a
-// straight motion by `delta`: rotations move the line near the eye by at most their angle times
-// a lever of 50 mm (far more than any intraocular distance from the RCM), insertion and stage
-// moves by their length.
-double LineMotionBound(const Eigen::VectorXd& delta) {
+double ToolMotionBound(const Eigen::VectorXd& delta) {
   constexpr double kLever = 0.05;  // [m]
   double bound = 0.0;
   for (int i = 0; i < delta.size(); ++i) {
@@ -229,8 +223,6 @@ double LineMotionBound(const Eigen::VectorXd& delta) {
   }
   return bound;
 }
-
-}  // namespace
 
 MotionCheck PlanningProblem::CheckMotion(const Configuration& a, const Configuration& b) const {
   MotionCheck result;
@@ -244,7 +236,7 @@ MotionCheck PlanningProblem::CheckMotion(const Configuration& a, const Configura
   int top = 0;
   stack[top++] = {0.0, 1.0, RcmError(a), RcmError(b)};
   result.evaluations += 2;
-  const double full = LineMotionBound(delta);
+  const double full = ToolMotionBound(delta);
   while (top > 0) {
     const Interval iv = stack[--top];
     if (iv.e0 > rcm_bound_ || iv.e1 > rcm_bound_) {

@@ -146,4 +146,10 @@ class PlanningProblem {
 
 [[nodiscard]] std::string_view ToString(PlanningProblem::Violation v);
 
+/// An upper bound on how far any tool point inside the eye — and the tool line's distance from
+/// a fixed point — moves over a straight motion by `delta`: rotations by their angle times a
+/// lever of 50 mm (far more than any intraocular distance from the RCM), insertion and stage
+/// moves by their length [m].
+[[nodiscard]] double ToolMotionBound(const Eigen::VectorXd& delta);
+
 }  // namespace sclera

@@ -1,4 +1,5 @@
 #include "engine/planning/trajectory_io.h"
+#include "geometry/io/text_file.h"
 
 #include <fstream>
 #include <map>
@@ -28,17 +29,7 @@ void WriteTrajectoryCsv(const PlanningProblem& problem, const TrajectorySamples&
     text += fmt::format(",{:.9g},{:.9g},{:.9g},{:.12g},{:.12g},{:.12g}\n", p.x(), p.y(), p.z(),
                         u.x(), u.y(), u.z());
   }
-  const std::filesystem::path tmp = file.string() + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw std::runtime_error(tmp.string() + ": cannot open for writing");
-    out << text;
-    out.flush();
-    if (!out) throw std::runtime_error(tmp.string() + ": write failed");
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, file, ec);
-  if (ec) throw std::runtime_error(file.string() + ": cannot write: " + ec.message());
+  WriteTextFileAtomically(file, text);
 }
 
 nlohmann::ordered_json PlanReport(const PlanningProblem& problem, const MotionPlan& plan,

@@ -20,18 +20,6 @@ std::string RateUnit(int i, const char* suffix) {
   return fmt::format("{}/s{}", length ? "mm" : "deg", suffix);
 }
 
-// An upper bound on how far any tool point inside the eye moves over a motion by `delta`:
-// rotations by their angle times 50 mm, lengths by themselves.
-double ToolMotionBound(const Eigen::VectorXd& delta) {
-  constexpr double kLever = 0.05;  // [m]
-  double bound = 0.0;
-  for (int i = 0; i < delta.size(); ++i) {
-    const bool length = i == kD3 || i >= kArmDofs;
-    bound += std::abs(delta[i]) * (length ? 1.0 : kLever);
-  }
-  return bound;
-}
-
 }  // namespace
 
 std::string TrajectoryViolation::Describe() const {

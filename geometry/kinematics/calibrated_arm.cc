@@ -1,4 +1,5 @@
 #include "geometry/kinematics/calibrated_arm.h"
+#include "geometry/io/text_file.h"
 
 #include <array>
 #include <cmath>
@@ -120,18 +121,7 @@ std::string FormatCalibration(const Calibration& c) {
 
 void SaveCalibration(const Calibration& calibration, const std::filesystem::path& file) {
   const std::string text = FormatCalibration(calibration);
-  // Write beside the target and rename, so a crash never leaves a half-written calibration.
-  const std::filesystem::path tmp = file.string() + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw std::runtime_error(tmp.string() + ": cannot open for writing");
-    out << text;
-    out.flush();
-    if (!out) throw std::runtime_error(tmp.string() + ": write failed");
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, file, ec);
-  if (ec) throw std::runtime_error(file.string() + ": cannot write: " + ec.message());
+  WriteTextFileAtomically(file, text);
 }
 
 CalibratedArm::CalibratedArm(const RobotDescription& robot, const Calibration& calibration)

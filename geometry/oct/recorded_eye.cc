@@ -1,4 +1,5 @@
 #include "geometry/oct/recorded_eye.h"
+#include "geometry/io/text_file.h"
 
 #include <algorithm>
 #include <cmath>
@@ -185,14 +186,7 @@ void SaveRecordedEyeManifest(const RecordedEye& eye) {
                        Relative(eye.bscan_stream->file, eye.folder), eye.bscan_stream->rate);
   }
   const std::filesystem::path file = eye.folder / kManifestName;
-  const std::filesystem::path tmp = file.string() + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    if (!f) throw std::runtime_error(tmp.string() + ": cannot open for writing");
-    f << out;
-    if (!f.flush()) throw std::runtime_error(tmp.string() + ": write failed");
-  }
-  std::filesystem::rename(tmp, file);
+  WriteTextFileAtomically(file, out);
 }
 
 RecordedEye OpenEye(const std::filesystem::path& path, const std::optional<EyeKind>& kind) {

@@ -152,13 +152,7 @@ TEST(MotionPlanner, ReplansAfterTheEyeMovedAndKeepsEveryConstraint) {
     auto b = test::RandomValidConfiguration(probe, rng);
     ASSERT_TRUE(a && b);
     // Put the stage where the tool line of `a` passes through the incision.
-    Configuration start = *a;
-    for (int it = 0; it < 8; ++it) {
-      Eigen::Matrix<double, 3, Eigen::Dynamic> J;
-      const Eigen::Vector3d r = probe.RcmResidual(start, &J);
-      start.tail<3>() +=
-          Eigen::Matrix3d(J.rightCols<3>()).completeOrthogonalDecomposition().solve(-r);
-    }
+    const Configuration start = Recentred(probe, *a);
     const PlanningProblem p = scene->Problem(start, probe.ToolPose(*b).translation(), bound, true);
     if (p.IsValid(start) && !p.GoalConfigurations().empty()) problem = p;
   }

@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 #include <Eigen/Dense>
 
+#include "engine/planning/motion_planner.h"
 #include "tests/support/planning_scenes.h"
 
 namespace sclera {
@@ -84,19 +85,6 @@ double ConstantSpeedDuration(const PlanningProblem& problem, const std::vector<C
     }
   }
   return (points - 3) * h;
-}
-
-// The stage reading that puts the calibrated tool line through the incision for x's joints:
-// Gauss–Newton on the stage columns of the RCM residual's Jacobian (minimum-norm steps: moving
-// the base along the tool axis does not change the residual).
-Configuration OnRcm(const PlanningProblem& problem, Configuration x) {
-  for (int k = 0; k < 8; ++k) {
-    Eigen::Matrix<double, 3, Eigen::Dynamic> J;
-    const Eigen::Vector3d r = problem.RcmResidual(x, &J);
-    const Eigen::Matrix3d Js = J.rightCols<kStageDofs>();
-    x.tail<kStageDofs>() -= Js.completeOrthogonalDecomposition().solve(r);
-  }
-  return x;
 }
 
 TEST(TrajectoryOptimizer, NeverExceedsTheLimitsByTheSampledMotion) {
@@ -187,7 +175,7 @@ TEST(TrajectoryOptimizer, KeepsTheRcmWithTheStageWhenTheToolLinesMissTheIncision
     const std::optional<Configuration> a0 = test::RandomValidConfiguration(loose, rng);
     const std::optional<Configuration> b0 = test::RandomValidConfiguration(loose, rng);
     if (!a0 || !b0 || (Tip(loose, *a0) - Tip(loose, *b0)).norm() < 3 * kMm) continue;
-    const Configuration a = OnRcm(loose, *a0), b = OnRcm(loose, *b0);
+    const Configuration a = Recentred(loose, *a0), b = Recentred(loose, *b0);
     PlanningProblem candidate = scene->Problem(a, Tip(loose, b), kBound, true);
     if (!candidate.IsValid(a) || !candidate.IsValid(b)) continue;
     // Waypoints on the RCM along the straight joint motion, each straight piece checked.
@@ -196,7 +184,7 @@ TEST(TrajectoryOptimizer, KeepsTheRcmWithTheStageWhenTheToolLinesMissTheIncision
     bool valid = true;
     for (int k = 1; k <= kPieces && valid; ++k) {
       const double f = static_cast<double>(k) / kPieces;
-      const Configuration x = k == kPieces ? b : OnRcm(candidate, (1 - f) * a + f * b);
+      const Configuration x = k == kPieces ? b : Recentred(candidate, (1 - f) * a + f * b);
       valid = candidate.IsValid(x) && candidate.CheckMotion(waypoints.back(), x).valid;
       waypoints.push_back(x);
     }
