@@ -36,6 +36,8 @@ ValidationResult ValidateTrajectory(const PlanningProblem& problem,
   r.max_velocity = Eigen::VectorXd::Zero(n);
   r.max_acceleration = Eigen::VectorXd::Zero(n);
   std::vector<std::string> seen;
+  std::vector<std::string> dof_names(n);
+  for (int i = 0; i < n; ++i) dof_names[i] = PlanningProblem::DofFileName(i);
   const auto report = [&](double t, const std::string& kind, const std::string& what, double value,
                           double limit) {
     r.valid = false;
@@ -45,7 +47,14 @@ ValidationResult ValidateTrajectory(const PlanningProblem& problem,
     r.violations.push_back({t, kind, what, value, limit});
   };
   constexpr double kRel = 1e-9;
+  constexpr double kLipschitz = 1.7320508075688772;  // the distance field's, along any line
+  const ToolCollisionChecker& checker = problem.checker();
+  // Per sample: a certified lower bound of the margin distance (≥ 0 once the sample is known to
+  // keep every margin) and the anchor sample whose bound it came from.
   std::vector<double> bound(samples.size(), -kInf), rcm_error(samples.size(), kInf);
+  std::vector<int> anchor(samples.size(), -1);
+  int ball = -1;  // the current anchor
+  double ball_bound = -kInf;
   for (int k = 0; k < samples.size(); ++k) {
     const double t = samples.t[k];
     const Configuration x = samples.q.col(k);
@@ -54,7 +63,7 @@ ValidationResult ValidateTrajectory(const PlanningProblem& problem,
       continue;
     }
     for (int i = 0; i < n; ++i) {
-      const std::string name = PlanningProblem::DofFileName(i);
+      const std::string& name = dof_names[i];
       const double q = x[i], v = std::abs(samples.v(i, k)), a = std::abs(samples.a(i, k));
       r.max_velocity[i] = std::max(r.max_velocity[i], v);
       r.max_acceleration[i] = std::max(r.max_acceleration[i], a);
@@ -81,29 +90,50 @@ ValidationResult ValidateTrajectory(const PlanningProblem& problem,
     r.max_rcm_error = std::max(r.max_rcm_error, rcm);
     rcm_error[k] = rcm;
     if (rcm > problem.rcm_bound()) report(t, "rcm", "rcm_mm", rcm * 1e3, problem.rcm_bound() * 1e3);
-    const RigidTransform X = problem.ToolPose(x);
-    bound[k] = problem.checker().MarginDistanceBound(X);
-    Tissue label = Tissue::kUnknown;
-    // The certified bound is below the true margin distance: only where it is negative can the
-    // sample break a margin, and the exact check decides.
-    if (!(bound[k] >= 0.0) && !problem.checker().IsValid(X, &label)) {
-      const double d = problem.MarginDistance(x, &label);
-      report(t, "clearance", std::string(ToString(label)),
-             (d + problem.checker().model().margin(label)) * 1e3,
-             problem.checker().model().margin(label) * 1e3);
+    // Every margin at this sample. A sample whose every tool point lies within δ of the anchor's
+    // (ToolMotionBound of the joint difference) keeps its margins while L δ stays below the
+    // anchor's certified bound: the margin distance is L-Lipschitz in a tool point's position
+    // (where the port's exemption ends, within its small radius of the RCM, the shaft's crossing
+    // of the port's sphere moves less than δ too). Otherwise the sample becomes the anchor: its
+    // own certified bound, and where that is negative the exact check decides.
+    if (ball >= 0) {
+      const double inherited =
+          ball_bound - kLipschitz * ToolMotionBound(x - samples.q.col(ball).eval());
+      if (inherited >= 0.0) {
+        bound[k] = inherited;
+        anchor[k] = ball;
+        continue;
+      }
     }
+    const RigidTransform X = problem.ToolPose(x);
+    double b = checker.MarginDistanceBound(X);
+    Tissue label = Tissue::kUnknown;
+    if (!(b >= 0.0)) {
+      if (checker.IsValid(X, &label)) {
+        b = 0.0;  // every margin kept, by the exact check
+      } else {
+        const double d = problem.MarginDistance(x, &label);
+        report(t, "clearance", std::string(ToString(label)),
+               (d + checker.model().margin(label)) * 1e3, checker.model().margin(label) * 1e3);
+      }
+    }
+    bound[k] = b;
+    anchor[k] = k;
+    ball = k;
+    ball_bound = b;
   }
-  // Between the samples: any tool point moves at most δ along the chord between two samples, so
-  // the margin distance there stays above (b_k + b_{k+1} − L δ) / 2 (the distance field is
-  // √3-Lipschitz) and the RCM error below max(e_k, e_{k+1}) + δ / 2. Only an interval those
-  // bounds do not clear goes to the continuous check.
-  constexpr double kLipschitz = 1.7320508075688772;
+  // Between the samples. Two samples inside one anchor's ball: the chord between them is too
+  // (the ball, a ToolMotionBound sublevel set, is convex). Otherwise any tool point moves at most
+  // δ along the chord, so the margin distance there stays above (b_k + b_{k+1} − L δ) / 2, and
+  // the RCM error below max(e_k, e_{k+1}) + δ / 2. Only an interval those bounds do not clear
+  // goes to the continuous check.
   for (int k = 0; k + 1 < samples.size() && r.valid; ++k) {
     const double delta = ToolMotionBound(samples.q.col(k + 1) - samples.q.col(k));
-    const bool clear =
-        0.5 * (bound[k] + bound[k + 1] - kLipschitz * delta) >= 0.0 &&
+    const bool rcm_clear =
         std::max(rcm_error[k], rcm_error[k + 1]) + 0.5 * delta <= problem.rcm_bound();
-    if (clear) continue;
+    const bool tissue_clear = (anchor[k] >= 0 && anchor[k] == anchor[k + 1]) ||
+                              0.5 * (bound[k] + bound[k + 1] - kLipschitz * delta) >= 0.0;
+    if (rcm_clear && tissue_clear) continue;
     const MotionCheck m = problem.CheckMotion(samples.q.col(k), samples.q.col(k + 1));
     if (!m.valid) {
       const double t = samples.t[k] + m.s * (samples.t[k + 1] - samples.t[k]);
@@ -111,48 +141,72 @@ ValidationResult ValidateTrajectory(const PlanningProblem& problem,
     }
   }
 
-  // Each obstacle label's least clearance over the samples: coarse samples every `stride`, then
-  // every sample of an interval whose Lipschitz lower bound could beat the best found.
-  const ToolCollisionChecker& checker = problem.checker();
-  const int stride = 20;
+  // Each obstacle label's least clearance over the samples: every `kStride`-th sample, then
+  // golden section over the samples about each coarse local minimum within kNear of the least
+  // coarse value (clearance along a smooth motion varies smoothly between such minima).
+  constexpr int kStride = 20;
+  constexpr double kNear = 20e-6;  // [m]
+  const int count = samples.size();
   std::vector<int> coarse;
-  for (int k = 0; k < samples.size(); k += stride) coarse.push_back(k);
-  if (coarse.empty() || coarse.back() != samples.size() - 1) coarse.push_back(samples.size() - 1);
-  std::vector<std::array<LabelClearance, kNumTissues>> at(coarse.size());
-  for (std::size_t c = 0; c < coarse.size(); ++c) {
-    checker.Clearance(problem.ToolPose(samples.q.col(coarse[c])), &at[c]);
-  }
-  // Every sample's clearances, computed once when some label's search needs them.
-  std::vector<std::optional<std::array<LabelClearance, kNumTissues>>> fine(samples.size());
+  for (int k = 0; k < count; k += kStride) coarse.push_back(k);
+  if (!coarse.empty() && coarse.back() != count - 1) coarse.push_back(count - 1);
+  std::vector<RigidTransform> poses(coarse.size());
+  for (std::size_t c = 0; c < coarse.size(); ++c)
+    poses[c] = problem.ToolPose(samples.q.col(coarse[c]));
+  std::vector<double> value(coarse.size());
   for (const Tissue label : checker.model().labels()) {
     if (!checker.obstacles().contains(label)) continue;
     LabelClearanceSummary s;
     s.label = label;
     s.margin = checker.model().margin(label);
     s.min_clearance = kInf;
-    const int li = static_cast<int>(label);
+    const auto at = [&](int k) {
+      return checker.Clearance(problem.ToolPose(samples.q.col(k)), label).clearance;
+    };
+    const auto consider = [&](int k, double v) {
+      if (v < s.min_clearance) {
+        s.min_clearance = v;
+        s.t = samples.t[k];
+      }
+    };
+    double least = kInf;
     for (std::size_t c = 0; c < coarse.size(); ++c) {
-      if (at[c][li].clearance < s.min_clearance) {
-        s.min_clearance = at[c][li].clearance;
-        s.t = samples.t[coarse[c]];
-      }
+      value[c] = checker.Clearance(poses[c], label).clearance;
+      consider(coarse[c], value[c]);
+      least = std::min(least, value[c]);
     }
-    for (std::size_t c = 0; c + 1 < coarse.size(); ++c) {
-      const double motion =
-          ToolMotionBound(samples.q.col(coarse[c + 1]) - samples.q.col(coarse[c]));
-      const double lower = std::min(at[c][li].clearance, at[c + 1][li].clearance) - 0.5 * motion;
-      if (!(lower < s.min_clearance)) continue;
-      for (int k = coarse[c] + 1; k < coarse[c + 1]; ++k) {
-        std::optional<std::array<LabelClearance, kNumTissues>>& all = fine[k];
-        if (!all) {
-          all.emplace();
-          checker.Clearance(problem.ToolPose(samples.q.col(k)), &*all);
-        }
-        if ((*all)[li].clearance < s.min_clearance) {
-          s.min_clearance = (*all)[li].clearance;
-          s.t = samples.t[k];
+    for (std::size_t c = 0; c < coarse.size() && std::isfinite(least); ++c) {
+      const bool local = (c == 0 || value[c] <= value[c - 1]) &&
+                         (c + 1 == coarse.size() || value[c] <= value[c + 1]);
+      if (!local || value[c] > least + kNear) continue;
+      // Golden section over the samples between the neighbours, the last few enumerated.
+      int lo = coarse[c == 0 ? c : c - 1], hi = coarse[c + 1 == coarse.size() ? c : c + 1];
+      const auto inner = [&](int from, int to, bool left) {
+        const int step = static_cast<int>(std::lround(0.3819660112501051 * (to - from)));
+        return left ? from + step : to - step;
+      };
+      int x1 = inner(lo, hi, true), x2 = inner(lo, hi, false);
+      double f1 = at(x1), f2 = at(x2);
+      consider(x1, f1);
+      consider(x2, f2);
+      while (hi - lo > 4 && x1 < x2) {
+        if (f1 <= f2) {
+          hi = x2;
+          x2 = x1;
+          f2 = f1;
+          x1 = std::min(inner(lo, hi, true), x2 - 1);
+          f1 = at(x1);
+          consider(x1, f1);
+        } else {
+          lo = x1;
+          x1 = x2;
+          f1 = f2;
+          x2 = std::max(inner(lo, hi, false), x1 + 1);
+          f2 = at(x2);
+          consider(x2, f2);
         }
       }
+      for (int k = lo; k <= hi; ++k) consider(k, at(k));
     }
     if (std::isfinite(s.min_clearance)) r.clearance.push_back(s);
   }

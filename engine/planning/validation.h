@@ -43,10 +43,14 @@ struct ValidationResult {
 
 /// The safety contract (DESIGN.md) at every sample: position, velocity and acceleration limits
 /// (relative tolerance 1e-9), RCM error ≤ the problem's bound, every obstacle label's margin,
-/// finite values; then a continuous check of the motion between consecutive samples
-/// (PlanningProblem::CheckMotion). Each label's least clearance is found exactly over the samples
-/// by branch and bound on coarse samples (a Lipschitz bound of the tool's motion between them),
-/// then refined sample by sample where it could be least.
+/// finite values; then the motion between consecutive samples. Margins are certified, not
+/// sampled: a sample within a Lipschitz ball of an earlier one's certified clearance bound keeps
+/// them (one distance search covers the samples while the tool stays that near), a sample
+/// outside gets its own bound, and the exact check where a bound is negative; a chord between
+/// samples no bound clears gets the continuous check (PlanningProblem::CheckMotion). Each
+/// obstacle label's least clearance (a figure of the report; the margins are proven above) is
+/// found on every 20th sample and refined by golden section over the samples about each of its
+/// coarse local minima within 20 µm of the least.
 [[nodiscard]] ValidationResult ValidateTrajectory(const PlanningProblem& problem,
                                                   const TrajectorySamples& samples);
 

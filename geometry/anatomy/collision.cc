@@ -306,21 +306,23 @@ void ToolCollisionChecker::MarginDistances(std::span<const RigidTransform> poses
   for (std::size_t k = 0; k < poses.size(); ++k) distance[k] = MarginDistance(poses[k]);
 }
 
+LabelClearance ToolCollisionChecker::Clearance(const RigidTransform& X_MT, Tissue label) const {
+  LabelClearance c;
+  int part = -1;
+  Eigen::Vector3d point, gradient;
+  const SegmentSearch s = Least(X_MT, TissueSet{label}, false, &part, &point, &gradient, true);
+  if (!std::isfinite(s.value)) return c;
+  c.clearance = s.value;
+  c.tool_point_M = point;
+  c.gradient_M = gradient;
+  c.tissue_point_M = point - (s.value + s.radius) * gradient;
+  c.part = part;
+  return c;
+}
+
 void ToolCollisionChecker::Clearance(const RigidTransform& X_MT,
                                      std::array<LabelClearance, kNumTissues>* out) const {
-  for (Tissue label : kAllTissues) {
-    LabelClearance& c = (*out)[static_cast<int>(label)];
-    c = LabelClearance{};
-    int part = -1;
-    Eigen::Vector3d point, gradient;
-    const SegmentSearch s = Least(X_MT, TissueSet{label}, false, &part, &point, &gradient, true);
-    if (!std::isfinite(s.value)) continue;
-    c.clearance = s.value;
-    c.tool_point_M = point;
-    c.gradient_M = gradient;
-    c.tissue_point_M = point - (s.value + s.radius) * gradient;
-    c.part = part;
-  }
+  for (Tissue label : kAllTissues) (*out)[static_cast<int>(label)] = Clearance(X_MT, label);
 }
 
 bool ToolCollisionChecker::InCollision(const RigidTransform& X_MT, Tissue* label) const {

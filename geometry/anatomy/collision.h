@@ -90,6 +90,8 @@ class ToolCollisionChecker {
   /// @throws std::invalid_argument when the sizes differ.
   void AreValid(std::span<const RigidTransform> poses, std::span<bool> valid) const;
   void MarginDistances(std::span<const RigidTransform> poses, std::span<double> distance) const;
+  /// Clearance to one label, with the nearest points and gradient. No allocation.
+  [[nodiscard]] LabelClearance Clearance(const RigidTransform& X_MT, Tissue label) const;
   /// Clearance to every label (indexed by Tissue), with the nearest points and gradients.
   void Clearance(const RigidTransform& X_MT, std::array<LabelClearance, kNumTissues>* out) const;
   /// Geometric contact (no margin) between the tool's capsules and the occupied voxels of the

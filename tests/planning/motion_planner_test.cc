@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <random>
 #include <sstream>
 
@@ -94,6 +95,18 @@ TEST(MotionPlanner, PlansOptimizesAndValidatesAroundAPost) {
     EXPECT_LT((problem.ToolPose(s.q.col(s.size() - 1)).translation() - pb).norm(),
               problem.goal().tolerance);
     EXPECT_LT((s.q.col(0) - *a).norm(), 1e-12);
+    // The report's least clearance per label against every sample's (an exhaustive search).
+    ASSERT_EQ(plan.segments.size(), 1U);
+    ASSERT_FALSE(plan.segments[0].validation.clearance.empty());
+    for (const LabelClearanceSummary& c : plan.segments[0].validation.clearance) {
+      double least = std::numeric_limits<double>::infinity();
+      for (int k = 0; k < s.size(); ++k) {
+        least = std::min(
+            least, scene->checker->Clearance(problem.ToolPose(s.q.col(k)), c.label).clearance);
+      }
+      EXPECT_NEAR(c.min_clearance, least, 1.0 * kUm) << ToString(c.label);
+      EXPECT_GE(c.min_clearance, c.margin) << ToString(c.label);
+    }
   }
   EXPECT_EQ(planned, 3);
 }
