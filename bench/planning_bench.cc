@@ -7,6 +7,8 @@
 
 #include <optional>
 #include <random>
+#include <utility>
+#include <vector>
 
 #include <benchmark/benchmark.h>
 
@@ -94,11 +96,42 @@ void BM_PlanAroundAPost(benchmark::State& state) {
     state.counters["optimize_ms"] = plan.optimize_time * 1e3;
     state.counters["validate_ms"] = plan.validate_time * 1e3;
     state.counters["waypoints"] = static_cast<double>(plan.path.size());
+    state.counters["iterations"] = plan.optimizer_iterations;
+    state.counters["control_points"] = plan.segments.back().trajectory.points();
   } else {
     state.SetLabel(plan.message);
   }
 }
 BENCHMARK(BM_PlanAroundAPost)->Unit(benchmark::kMillisecond);
+
+// The posterior segment (tests/support/planning_scenes.h): the longest move among seeded valid
+// configurations across the vitreous from a pars plana incision (18 mm: the class of 20 mm
+// moves the scene allows).
+void BM_PlanOptimizeValidatePosterior(benchmark::State& state) {
+  const auto scene = test::MakePosteriorScene();
+  const PlanningProblem probe = scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero());
+  std::mt19937_64 rng(17);
+  const test::LongMove move = test::LongestMove(probe, rng, 300, 2e-3, 25e-3);
+  const double longest = move.tip_distance;
+  const PlanningProblem problem = scene->Problem(move.from, probe.ToolPose(move.to).translation());
+  MotionPlan plan;
+  for (auto _ : state) {
+    plan = PlanMotion(problem);
+    benchmark::DoNotOptimize(plan.status);
+  }
+  state.counters["ok"] = plan.ok() ? 1 : 0;
+  state.counters["tip_distance_mm"] = longest * 1e3;
+  if (plan.ok()) {
+    state.counters["duration_s"] = plan.duration();
+    state.counters["plan_ms"] = plan.plan_time * 1e3;
+    state.counters["optimize_ms"] = plan.optimize_time * 1e3;
+    state.counters["validate_ms"] = plan.validate_time * 1e3;
+    state.counters["control_points"] = plan.segments.back().trajectory.points();
+  } else {
+    state.SetLabel(plan.message);
+  }
+}
+BENCHMARK(BM_PlanOptimizeValidatePosterior)->Unit(benchmark::kMillisecond);
 
 void BM_Replan(benchmark::State& state) {
   test::SceneOptions o;
@@ -139,6 +172,8 @@ void BM_Replan(benchmark::State& state) {
     state.counters["plan_ms"] = plan.plan_time * 1e3;
     state.counters["optimize_ms"] = plan.optimize_time * 1e3;
     state.counters["validate_ms"] = plan.validate_time * 1e3;
+    state.counters["iterations"] = plan.optimizer_iterations;
+    state.counters["control_points"] = plan.segments.back().trajectory.points();
   }
 }
 BENCHMARK(BM_Replan)->Unit(benchmark::kMillisecond);

@@ -594,9 +594,10 @@ void CheckArguments(const PlanningProblem& problem, const std::vector<Configurat
           fmt::format("trajectory optimizer: path configuration {} is not finite", k));
     }
   }
-  if (options.control_points < 8) {
-    throw std::invalid_argument(fmt::format(
-        "trajectory optimizer: control_points = {}; at least 8 expected", options.control_points));
+  if (options.control_points != 0 && options.control_points < 8) {
+    throw std::invalid_argument(
+        fmt::format("trajectory optimizer: control_points = {}; 0 (automatic) or at least 8 expected",
+                    options.control_points));
   }
   if (!(options.rcm_fraction > 0.0 && options.rcm_fraction <= 1.0)) {
     throw std::invalid_argument(fmt::format(
@@ -615,12 +616,29 @@ void CheckArguments(const PlanningProblem& problem, const std::vector<Configurat
   }
 }
 
+}  // namespace
+
+int AutomaticControlPoints(const std::vector<Configuration>& path) {
+  double motion = 0.0;
+  for (std::size_t k = 1; k < path.size(); ++k) motion += ToolMotionBound(path[k] - path[k - 1]);
+  // Three fixed points at each end, one more per kKnotMotion of the path's tool-point motion
+  // bound, and at least two per waypoint interval (the corners need room).
+  constexpr double kKnotMotion = 0.25e-3;  // [m]
+  const double wanted = 6.0 + std::ceil(motion / kKnotMotion);
+  const double corners = 6.0 + 2.0 * static_cast<double>(path.size() - 1);
+  return static_cast<int>(std::clamp(std::max(wanted, corners), 16.0, 100.0));
+}
+
+namespace {
+
 // The optimizer's inputs: warm start, variable scales, limits and per-knot targets.
 [[nodiscard]] Setup MakeSetup(const PlanningProblem& problem,
                               const std::vector<Configuration>& path,
                               const OptimizerOptions& options) {
   const DofLimits& l = problem.limits();
-  const int dofs = problem.dofs(), points = options.control_points;
+  const int dofs = problem.dofs();
+  const int points =
+      options.control_points > 0 ? options.control_points : AutomaticControlPoints(path);
   Eigen::MatrixXd waypoints(dofs, static_cast<Eigen::Index>(path.size()));
   for (std::size_t k = 0; k < path.size(); ++k)
     waypoints.col(static_cast<Eigen::Index>(k)) = path[k];

@@ -12,7 +12,8 @@ namespace sclera {
 
 /// How the trajectory optimizer weighs and stops.
 struct OptimizerOptions {
-  int control_points = 100;  ///< N: the spline's control points ("knots"), ≥ 8
+  /// N: the spline's control points ("knots"), ≥ 8; 0: AutomaticControlPoints of the path.
+  int control_points = 0;
   /// Weight of the squared deviation of the control points from the initial path (each DOF
   /// scaled by its range), against the jerk term.
   double path_weight = 1e-2;
@@ -29,6 +30,11 @@ struct OptimizerOptions {
   /// (Gauss–Newton for the RCM rows): far slower on the jerk term (planning_optimizer_bench).
   bool limited_memory = false;
 };
+
+/// The control points a path needs: 6 fixed (the ends at rest) and one per 0.25 mm of its
+/// tool-point motion bound (ToolMotionBound along its waypoints), at least two per waypoint
+/// interval; within [16, 100]. A short move gets a small problem; a 20 mm one the full 100.
+[[nodiscard]] int AutomaticControlPoints(const std::vector<Configuration>& path);
 
 /// What the optimizer returned.
 struct OptimizerResult {

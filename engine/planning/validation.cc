@@ -55,6 +55,7 @@ ValidationResult ValidateTrajectory(const PlanningProblem& problem,
   std::vector<int> anchor(samples.size(), -1);
   int ball = -1;  // the current anchor
   double ball_bound = -kInf;
+  RigidTransform ball_pose;
   for (int k = 0; k < samples.size(); ++k) {
     const double t = samples.t[k];
     const Configuration x = samples.q.col(k);
@@ -90,22 +91,25 @@ ValidationResult ValidateTrajectory(const PlanningProblem& problem,
     r.max_rcm_error = std::max(r.max_rcm_error, rcm);
     rcm_error[k] = rcm;
     if (rcm > problem.rcm_bound()) report(t, "rcm", "rcm_mm", rcm * 1e3, problem.rcm_bound() * 1e3);
-    // Every margin at this sample. A sample whose every tool point lies within δ of the anchor's
-    // (ToolMotionBound of the joint difference) keeps its margins while L δ stays below the
-    // anchor's certified bound: the margin distance is L-Lipschitz in a tool point's position
-    // (where the port's exemption ends, within its small radius of the RCM, the shaft's crossing
-    // of the port's sphere moves less than δ too). Otherwise the sample becomes the anchor: its
-    // own certified bound, and where that is negative the exact check decides.
-    if (ball >= 0) {
-      const double inherited =
-          ball_bound - kLipschitz * ToolMotionBound(x - samples.q.col(ball).eval());
+    // Every margin at this sample and on the chord from the previous one. Where every tool point
+    // lies within δ of where it was at the anchor — its displacement between the two poses plus
+    // the chord's own motion bound (ToolMotionBound of one sample's joint difference) — margins
+    // hold while L δ stays below the anchor's certified bound: the margin distance is L-Lipschitz
+    // in a tool point's position (where the port's exemption ends, within its small radius of
+    // the RCM, the shaft's crossing of the port's sphere moves less than the tool's points do).
+    // Otherwise the sample becomes the anchor: its own certified bound, and where that is
+    // negative the exact check decides.
+    const RigidTransform X = problem.ToolPose(x);
+    if (ball >= 0 && k > 0) {
+      const double delta =
+          checker.MaxDisplacement(ball_pose, X) + ToolMotionBound(x - samples.q.col(k - 1).eval());
+      const double inherited = ball_bound - kLipschitz * delta;
       if (inherited >= 0.0) {
         bound[k] = inherited;
         anchor[k] = ball;
         continue;
       }
     }
-    const RigidTransform X = problem.ToolPose(x);
     double b = checker.MarginDistanceBound(X);
     Tissue label = Tissue::kUnknown;
     if (!(b >= 0.0)) {
@@ -121,17 +125,18 @@ ValidationResult ValidateTrajectory(const PlanningProblem& problem,
     anchor[k] = k;
     ball = k;
     ball_bound = b;
+    ball_pose = X;
   }
-  // Between the samples. Two samples inside one anchor's ball: the chord between them is too
-  // (the ball, a ToolMotionBound sublevel set, is convex). Otherwise any tool point moves at most
-  // δ along the chord, so the margin distance there stays above (b_k + b_{k+1} − L δ) / 2, and
-  // the RCM error below max(e_k, e_{k+1}) + δ / 2. Only an interval those bounds do not clear
-  // goes to the continuous check.
+  // Between the samples. A sample inside an anchor's ball brought the chord to it in too (its
+  // motion bound was counted). Otherwise any tool point moves at most δ along the chord, so the
+  // margin distance there stays above (b_k + b_{k+1} − L δ) / 2, and the RCM error below
+  // max(e_k, e_{k+1}) + δ / 2. Only an interval those bounds do not clear goes to the continuous
+  // check.
   for (int k = 0; k + 1 < samples.size() && r.valid; ++k) {
     const double delta = ToolMotionBound(samples.q.col(k + 1) - samples.q.col(k));
     const bool rcm_clear =
         std::max(rcm_error[k], rcm_error[k + 1]) + 0.5 * delta <= problem.rcm_bound();
-    const bool tissue_clear = (anchor[k] >= 0 && anchor[k] == anchor[k + 1]) ||
+    const bool tissue_clear = (anchor[k + 1] >= 0 && anchor[k + 1] != k + 1) ||
                               0.5 * (bound[k] + bound[k + 1] - kLipschitz * delta) >= 0.0;
     if (rcm_clear && tissue_clear) continue;
     const MotionCheck m = problem.CheckMotion(samples.q.col(k), samples.q.col(k + 1));
@@ -144,9 +149,10 @@ ValidationResult ValidateTrajectory(const PlanningProblem& problem,
   // Each obstacle label's least clearance over the samples: every `kStride`-th sample, then
   // golden section over the samples about each coarse local minimum within kNear of the least
   // coarse value (clearance along a smooth motion varies smoothly between such minima).
-  constexpr int kStride = 20;
   constexpr double kNear = 20e-6;  // [m]
   const int count = samples.size();
+  // Every 20 ms, or 64 coarse samples over a long motion.
+  const int kStride = std::max(20, count / 64);
   std::vector<int> coarse;
   for (int k = 0; k < count; k += kStride) coarse.push_back(k);
   if (!coarse.empty() && coarse.back() != count - 1) coarse.push_back(count - 1);

@@ -49,8 +49,8 @@ struct ValidationResult {
 /// outside gets its own bound, and the exact check where a bound is negative; a chord between
 /// samples no bound clears gets the continuous check (PlanningProblem::CheckMotion). Each
 /// obstacle label's least clearance (a figure of the report; the margins are proven above) is
-/// found on every 20th sample and refined by golden section over the samples about each of its
-/// coarse local minima within 20 µm of the least.
+/// found on every 20th sample (64 in all over a long motion) and refined by golden section over the
+/// samples about each of its coarse local minima within 20 µm of the least.
 [[nodiscard]] ValidationResult ValidateTrajectory(const PlanningProblem& problem,
                                                   const TrajectorySamples& samples);
 

@@ -129,11 +129,45 @@ double ToolCollisionChecker::Value(const SegmentSearch& s, double arc, TissueSet
   return d.distance - s.radius;
 }
 
+double ToolCollisionChecker::IntervalBound(const SegmentSearch& s, double a0, double v0, double a1,
+                                           double v1, TissueSet labels, bool with_margin) const {
+  // Bisection until each piece's bound is above a quarter of the least value seen (or within
+  // 1 µm of it): a long step the minimum search took where the tool is far from tissue then
+  // leaves no bound far below anything there. (Near the least value its steps already give
+  // about that.)
+  struct Interval {
+    double a0, v0, a1, v1;
+  };
+  Interval stack[48];
+  int top = 0;
+  stack[top++] = {a0, v0, a1, v1};
+  double bound = kInf;
+  while (top > 0) {
+    const Interval iv = stack[--top];
+    const double b = 0.5 * (iv.v0 + iv.v1 - kLipschitz * (iv.a1 - iv.a0));
+    const double least = std::min({s.value, iv.v0, iv.v1});
+    if (b >= least - std::max(0.75 * std::abs(least), 1e-6) || top + 2 > 48 ||
+        iv.a1 - iv.a0 < 1e-7) {
+      bound = std::min(bound, b);
+      continue;
+    }
+    const double am = 0.5 * (iv.a0 + iv.a1);
+    const double vm = Value(s, am, labels, with_margin, nullptr, nullptr);
+    if (!std::isfinite(vm)) {
+      bound = std::min(bound, b);
+      continue;
+    }
+    stack[top++] = {iv.a0, iv.v0, am, vm};
+    stack[top++] = {am, vm, iv.a1, iv.v1};
+  }
+  return bound;
+}
+
 ToolCollisionChecker::SegmentSearch ToolCollisionChecker::Coarse(const Eigen::Vector3d& a,
                                                                  const Eigen::Vector3d& b,
                                                                  double radius, TissueSet labels,
-                                                                 bool with_margin,
-                                                                 double stop) const {
+                                                                 bool with_margin, double stop,
+                                                                 bool certify) const {
   SegmentSearch s;
   s.a = a;
   s.length = (b - a).norm();
@@ -156,6 +190,7 @@ ToolCollisionChecker::SegmentSearch ToolCollisionChecker::Coarse(const Eigen::Ve
   constexpr double kMinStep = 0.25e-6, kMinSample = 1e-6;
   const bool validity = stop > -kInf;
   double arc = 0.0, previous_arc = 0.0, previous = kInf;
+  Tissue previous_label = Tissue::kUnknown;
   for (int guard = 0; guard < 1000000; ++guard) {
     Tissue t = Tissue::kUnknown;
     const double v = Value(s, arc, labels, with_margin, &t, nullptr);
@@ -164,10 +199,18 @@ ToolCollisionChecker::SegmentSearch ToolCollisionChecker::Coarse(const Eigen::Ve
       s.arc = arc;
       s.label = t;
     }
-    s.lower_bound = std::min(s.lower_bound, v);
+    if (v < s.lower_bound) {
+      s.lower_bound = v;
+      s.bound_label = t;
+    }
     if (std::isfinite(previous) && std::isfinite(v)) {
-      s.lower_bound =
-          std::min(s.lower_bound, 0.5 * (previous + v - kLipschitz * (arc - previous_arc)));
+      const double b = certify
+                           ? IntervalBound(s, previous_arc, previous, arc, v, labels, with_margin)
+                           : 0.5 * (previous + v - kLipschitz * (arc - previous_arc));
+      if (b < s.lower_bound) {
+        s.lower_bound = b;
+        s.bound_label = previous < v ? previous_label : t;
+      }
     }
     if (!std::isfinite(v) || s.value < stop || arc >= s.length) break;
     const double step =
@@ -177,6 +220,7 @@ ToolCollisionChecker::SegmentSearch ToolCollisionChecker::Coarse(const Eigen::Ve
     if (arc == s.arc) s.bracket = step;
     previous = v;
     previous_arc = arc;
+    previous_label = t;
     arc += step;
   }
   s.bracket = std::max(s.bracket, kMinSample);
@@ -231,12 +275,17 @@ ToolCollisionChecker::SegmentSearch ToolCollisionChecker::Least(const RigidTrans
   SegmentSearch best;
   int best_part = -1;
   double lower_bound = kInf;
+  Tissue bound_label = Tissue::kUnknown;
   Eigen::Vector3d ends[2][2];
   for (const Capsule& c : capsules_) {
     const int n = Pieces(c, X_MT, ends);
     for (int k = 0; k < n; ++k) {
-      const SegmentSearch s = Coarse(ends[k][0], ends[k][1], c.radius, labels, with_margin, -kInf);
-      lower_bound = std::min(lower_bound, s.lower_bound);
+      const SegmentSearch s =
+          Coarse(ends[k][0], ends[k][1], c.radius, labels, with_margin, -kInf, !refine);
+      if (s.lower_bound < lower_bound) {
+        lower_bound = s.lower_bound;
+        bound_label = s.bound_label;
+      }
       if (s.value < best.value) {
         best = s;
         best_part = c.part;
@@ -244,7 +293,13 @@ ToolCollisionChecker::SegmentSearch ToolCollisionChecker::Least(const RigidTrans
     }
   }
   if (refine) Refine(&best, labels, with_margin, point, gradient);
-  best.lower_bound = std::min(lower_bound, best.value);
+  if (lower_bound < best.value) {
+    best.lower_bound = lower_bound;
+    best.bound_label = bound_label;
+  } else {
+    best.lower_bound = best.value;
+    best.bound_label = best.label;
+  }
   if (part != nullptr) *part = best_part;
   return best;
 }
@@ -356,23 +411,27 @@ bool ToolCollisionChecker::InCollision(const RigidTransform& X_MT, Tissue* label
   return false;
 }
 
+double ToolCollisionChecker::MaxDisplacement(const RigidTransform& A,
+                                             const RigidTransform& B) const {
+  // At a capsule's ends (the displacement of a point under a rigid change is affine in the
+  // point), plus its radius' share of the rotation.
+  double worst = 0.0;
+  const double rotation = Eigen::AngleAxisd(A.rotation().transpose() * B.rotation()).angle();
+  for (const Capsule& c : capsules_) {
+    const double ends = std::max((A * c.a_T - B * c.a_T).norm(), (A * c.b_T - B * c.b_T).norm());
+    worst = std::max(worst, ends + rotation * c.radius);
+  }
+  return worst;
+}
+
 MotionCheck ToolCollisionChecker::CheckMotion(const CalibratedArm& arm, const JointVector& q0,
                                               const JointVector& q1,
                                               const Eigen::Vector3d& stage_reading,
                                               double tolerance) const {
   MotionCheck out;
   const auto pose = [&](double s) { return arm.ToolPoseInM(q0 + s * (q1 - q0), stage_reading); };
-  // Largest displacement of any capsule point between two poses: at a capsule's ends (the
-  // displacement of a point under a rigid change is affine in the point), plus its radius'
-  // share of the rotation.
   const auto displacement = [&](const RigidTransform& A, const RigidTransform& B) {
-    double worst = 0.0;
-    const double rotation = Eigen::AngleAxisd(A.rotation().transpose() * B.rotation()).angle();
-    for (const Capsule& c : capsules_) {
-      const double ends = std::max((A * c.a_T - B * c.a_T).norm(), (A * c.b_T - B * c.b_T).norm());
-      worst = std::max(worst, ends + rotation * c.radius);
-    }
-    return worst;
+    return MaxDisplacement(A, B);
   };
   double s = 0.0, step = 1.0;
   RigidTransform X = pose(0.0);
@@ -381,7 +440,7 @@ MotionCheck ToolCollisionChecker::CheckMotion(const CalibratedArm& arm, const Jo
     // overstate it between samples).
     const SegmentSearch least = Least(X, obstacles_, true, nullptr, nullptr, nullptr, false);
     const double d = least.lower_bound;
-    const Tissue t = least.label;
+    const Tissue t = least.bound_label;
     ++out.evaluations;
     if (d < tolerance) {
       out.valid = false;

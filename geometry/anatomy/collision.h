@@ -102,6 +102,10 @@ class ToolCollisionChecker {
   /// @throws std::logic_error when the model was built without its occupancy tree.
   [[nodiscard]] bool InCollision(const RigidTransform& X_MT, Tissue* label = nullptr) const;
 
+  /// The largest displacement of any point of the tool's capsules from pose A to pose B [m]. A
+  /// margin distance changes by at most L times that (L = √3, the distance field's Lipschitz
+  /// constant along a line).
+  [[nodiscard]] double MaxDisplacement(const RigidTransform& A, const RigidTransform& B) const;
   /// Continuous check of the joint-space motion q(s) = q0 + s·(q1 − q0), s ∈ [0, 1], at a fixed
   /// stage reading: conservative advancement — from each checked pose the next is at most as
   /// far (largest displacement of any part's capsule, with 25 % to spare for the path's
@@ -130,13 +134,18 @@ class ToolCollisionChecker {
     double bracket = 0.0;  // the step around it within which the true minimum may lie
     double lower_bound = std::numeric_limits<double>::infinity();  // certified: ≤ the minimum
     Tissue label = Tissue::kUnknown;
+    Tissue bound_label = Tissue::kUnknown;  // the label near where the lower bound is least
     Tissue only = Tissue::kUnknown;  // the label, when a single one's plain distance is sought
   };
   double Value(const SegmentSearch& s, double arc, TissueSet labels, bool with_margin,
                Tissue* label, Eigen::Vector3d* gradient) const;
-  // Samples the segment (1-Lipschitz steps); stops early once a value falls below `stop`.
+  // Samples the segment (L-Lipschitz steps); stops early once a value falls below `stop`. With
+  // `certify`, the lower bound between samples is tightened by bisection (IntervalBound).
   SegmentSearch Coarse(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double radius,
-                       TissueSet labels, bool with_margin, double stop) const;
+                       TissueSet labels, bool with_margin, double stop, bool certify = false) const;
+  // A certified lower bound of the value over arcs [a0, a1] from the values at its ends.
+  double IntervalBound(const SegmentSearch& s, double a0, double v0, double a1, double v1,
+                       TissueSet labels, bool with_margin) const;
   // Narrows the sampled minimum down (golden section, unless it lies at an end and the slope
   // there says so) and returns the point and gradient there.
   void Refine(SegmentSearch* s, TissueSet labels, bool with_margin, Eigen::Vector3d* point,

@@ -180,6 +180,48 @@ std::vector<float> SignedRegionDistance(const LateralGrid& grid, const std::vect
   return result;
 }
 
+namespace {
+
+// The damped descent SignedDistanceToSurface falls back on: Gauss–Newton on the residual
+// (q − p_xy, h(q) − p_z) of f(q) = |q − p_xy|² + (h(q) − p_z)², each step halved until f
+// decreases. Returns f at the foot q it reaches (with h and its gradient there).
+double DescendToFoot(const LateralField& h, const Eigen::Vector3d& p_A, Eigen::Vector2d* q,
+                     double* hq, Eigen::Vector2d* g) {
+  constexpr int kMaxIterations = 4, kMaxHalvings = 12;
+  const Eigen::Vector2d p_xy = p_A.head<2>();
+  double f = (*q - p_xy).squaredNorm() + (*hq - p_A.z()) * (*hq - p_A.z());
+  for (int iteration = 0; iteration < kMaxIterations && f > 0.0; ++iteration) {
+    const Eigen::Vector2d grad = (*q - p_xy) + *g * (*hq - p_A.z());
+    // (I + g gᵀ)⁻¹ = I − g gᵀ / (1 + |g|²).
+    Eigen::Vector2d step = -(grad - *g * (g->dot(grad) / (1.0 + g->squaredNorm())));
+    // Settled: the step is below 1 nm or 10⁻³ of the distance (the distance's error is second
+    // order in the foot's).
+    const double settle = std::max(1e-9, 1e-3 * std::sqrt(f));
+    if (step.squaredNorm() < settle * settle) break;
+    bool accepted = false;
+    for (int halving = 0; halving < kMaxHalvings && !accepted; ++halving) {
+      const Eigen::Vector2d trial = *q + step;
+      Eigen::Vector2d g_trial;
+      const double h_trial = h.Sample(trial.x(), trial.y(), &g_trial);
+      const double f_trial =
+          (trial - p_xy).squaredNorm() + (h_trial - p_A.z()) * (h_trial - p_A.z());
+      if (f_trial < f) {
+        *q = trial;
+        *hq = h_trial;
+        *g = g_trial;
+        f = f_trial;
+        accepted = true;
+      } else {
+        step *= 0.5;
+      }
+    }
+    if (!accepted) break;
+  }
+  return f;
+}
+
+}  // namespace
+
 double SignedDistanceToSurface(const LateralField& h, const Eigen::Vector3d& p_A,
                                Eigen::Vector3d* gradient) {
   Eigen::Vector2d q = p_A.head<2>();
@@ -187,23 +229,15 @@ double SignedDistanceToSurface(const LateralField& h, const Eigen::Vector3d& p_A
   double hq = h.Sample(q.x(), q.y(), &g);
   // The sign comes from the vertical offset at p (which never lies).
   const double vertical = p_A.z() - hq;
-  Eigen::Vector3d n(-g.x(), -g.y(), 1.0);
-  n.normalize();
-  double d = vertical * n.z();  // > 0 below the surface
-  for (int iteration = 0; iteration < 3; ++iteration) {
-    const Eigen::Vector2d foot = (p_A - d * n).head<2>();
-    const bool settled = (foot - q).squaredNorm() < 1e-18;  // the foot moved < 1 nm
-    q = foot;
-    hq = h.Sample(q.x(), q.y(), &g);
-    n = Eigen::Vector3d(-g.x(), -g.y(), 1.0).normalized();
-    d = (p_A - Eigen::Vector3d(q.x(), q.y(), hq)).dot(n);
-    if (settled) break;
-  }
   const double sign = vertical > 0.0 ? -1.0 : 1.0;  // below → negative
-  const double distance = vertical == 0.0 ? 0.0 : std::abs(d);
+  // From the vertical foot, the damped descent (its first step is the projection along the
+  // normal; undamped, that projection overshoots from foot to foot far from a curved surface,
+  // such as the eye's bowl seen from the vitreous).
+  const double distance = vertical == 0.0 ? 0.0 : std::sqrt(DescendToFoot(h, p_A, &q, &hq, &g));
   if (gradient != nullptr) {
     const Eigen::Vector3d offset = p_A - Eigen::Vector3d(q.x(), q.y(), hq);
     const double length = offset.norm();
+    const Eigen::Vector3d n = Eigen::Vector3d(-g.x(), -g.y(), 1.0).normalized();
     *gradient = length > 1e-12 ? Eigen::Vector3d(sign * offset / length) : Eigen::Vector3d(-n);
   }
   return sign * distance;

@@ -59,9 +59,14 @@ void DistanceTransform(const LateralGrid& grid, const std::vector<bool>& site,
                                                       const std::vector<bool>& inside);
 
 /// Signed distance from p_A to the surface z = h(x, y) [m] (z grows with depth): positive
-/// above it (z < h), negative below. Found by projecting onto the bilinear surface with a few
-/// Newton steps from the vertical estimate, so exact to the surface's interpolation wherever the
-/// nearest point is unique and on the grid. `gradient` (unit, in A) when non-null.
+/// above it (z < h), negative below. Found by a damped Gauss–Newton descent of the squared
+/// distance to the bilinear surface from the vertical foot (at most four steps; the first is the
+/// projection along the normal), so exact to the surface's interpolation wherever the nearest
+/// point is unique and on the grid, which holds near the surface. Far from a strongly curved
+/// surface (the eye's bowl seen from the vitreous, millimetres away) the descent stops short of
+/// the nearest point and overstates the distance (up to 4 % seen 3–10 mm inside an 11 mm bowl;
+/// the √3 Lipschitz constant the searches assume leaves 73 % for it). `gradient` (unit, in A) when
+/// non-null.
 [[nodiscard]] double SignedDistanceToSurface(const LateralField& h, const Eigen::Vector3d& p_A,
                                              Eigen::Vector3d* gradient = nullptr);
 

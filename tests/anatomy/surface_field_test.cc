@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <random>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -66,6 +67,41 @@ TEST(SignedDistanceToSurface, SphereCapIsExactToItsSampling) {
     ASSERT_NEAR(got, want, 0.5 * kUm) << k;
     ASSERT_NEAR(g.dot(-radial), 1.0, 1e-3) << k;  // grows toward the centre
   }
+}
+
+TEST(SignedDistanceToSurface, FarInsideAWholeBowlStaysNearTheTruth) {
+  // The eye's bowl seen from the vitreous: the inner wall of a sphere of radius 11 mm over a
+  // 20 mm field (slopes to 2.2 at its rim), points 3.4–10.5 mm from it below the sphere's centre.
+  // The sphere's distance is R − |p − c| (its nearest point along the radius, inside the field). A
+  // plain projection along the normal overshoots from foot to foot here (it once gave 4.1 mm
+  // for 7.6 mm).
+  const double R = 11 * kMm;
+  const Eigen::Vector3d c(0.0, 0.0, 4.58 * kMm);
+  const LateralGrid grid{201, 201, -10 * kMm, -10 * kMm, 0.1 * kMm, 0.1 * kMm};
+  std::vector<float> z(grid.size());
+  for (std::int64_t j = 0; j < grid.ny; ++j) {
+    for (std::int64_t i = 0; i < grid.nx; ++i) {
+      const double r2 = std::min(grid.X(i) * grid.X(i) + grid.Y(j) * grid.Y(j), 100 * kMm * kMm);
+      z[grid.Index(i, j)] = static_cast<float>(c.z() + std::sqrt(R * R - r2));
+    }
+  }
+  const LateralField h(grid, z);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-1.0, 1.0), depth(0.5 * kMm, 7 * kMm);
+  double worst = 0.0;
+  for (int k = 0; k < 500; ++k) {
+    // Below the centre: the nearest point of the sphere is on the bowl the field holds.
+    const Eigen::Vector3d p(3 * kMm * u(rng), 3 * kMm * u(rng), c.z() + depth(rng));
+    const double want = R - (p - c).norm();
+    const double got = SignedDistanceToSurface(h, p);
+    // The facets' sagitta at 0.1 mm is far below 1 µm. The descent's four steps may stop short
+    // of the nearest point (so an upper bound of the distance): by at most ~5 % this far from a
+    // bowl this curved (the searches' √3 Lipschitz constant leaves 73 % for it), never below.
+    ASSERT_GT(got, want - 1 * kUm) << k;
+    ASSERT_LT(got, want * 1.06 + 1 * kUm) << k;
+    worst = std::max(worst, got / want - 1.0);
+  }
+  RecordProperty("worst_overstatement_percent", std::to_string(100 * worst));
 }
 
 TEST(SignedRegionDistance, DiscBoundaryWithinHalfANode) {

@@ -5,6 +5,8 @@
 #include <limits>
 #include <random>
 #include <sstream>
+#include <utility>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -131,6 +133,38 @@ TEST(MotionPlanner, SucceedsOnNinetyNinePercentOfRandomProblems) {
   }
   RecordProperty("solved", std::to_string(solved) + " of " + std::to_string(total));
   EXPECT_GE(solved, 99);
+}
+
+TEST(MotionPlanner, PlansALongMoveAcrossThePosteriorSegment) {
+  // From a pars plana incision across the vitreous: the longest move among seeded valid
+  // configurations (more than 15 mm between the tips), every sample within the contract.
+  const auto scene = test::MakePosteriorScene();
+  const PlanningProblem probe = scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero());
+  std::mt19937_64 rng(29);
+  const test::LongMove move = test::LongestMove(probe, rng, 120, 2 * kMm, 25 * kMm);
+  const double longest = move.tip_distance;
+  ASSERT_GT(longest, 15 * kMm);
+  const Eigen::Vector3d goal = probe.ToolPose(move.to).translation();
+  const PlanningProblem problem = scene->Problem(move.from, goal);
+  const MotionPlan plan = PlanMotion(problem);
+  ASSERT_TRUE(plan.ok()) << ToString(plan.status) << ": " << plan.message;
+  const TrajectorySamples s = plan.Samples();
+  ExpectSafe(problem, s, problem.rcm_bound());
+  EXPECT_LT((problem.ToolPose(s.q.col(s.size() - 1)).translation() - goal).norm(),
+            problem.goal().tolerance);
+  // The retina's margin holds against the analytic ILM: every tool point (sampled along the
+  // shaft every 0.1 mm) above the sphere by more than the margin and the shaft's radius.
+  for (int k = 0; k < s.size(); k += 10) {
+    const RigidTransform X = problem.ToolPose(s.q.col(k));
+    for (double z = 0.0; z <= 25 * kMm; z += 0.1 * kMm) {
+      const Eigen::Vector3d p = X * Eigen::Vector3d(0, 0, -z);
+      if (std::hypot(p.x(), p.y()) > 9.5 * kMm || p.z() < 0.0) continue;
+      const double below = test::PlanningScene::PosteriorIlm(p.x(), p.y()) - p.z();
+      // The ILM is a sphere: its distance from p is at most the vertical one.
+      ASSERT_GT(below, scene->options.retina_margin + scene->options.shaft_radius - 1 * kUm)
+          << "t = " << s.t[k] << ", " << z / kMm << " mm behind the tip";
+    }
+  }
 }
 
 TEST(MotionPlanner, InfeasibleGoalsSayWhy) {

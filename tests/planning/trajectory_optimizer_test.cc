@@ -361,5 +361,26 @@ TEST(TrajectoryOptimizer, RejectsInvalidArguments) {
   EXPECT_THROW((void)OptimizeTrajectory(problem, {*a, *a}, few), std::invalid_argument);
 }
 
+TEST(AutomaticControlPoints, GrowWithTheToolsMotionWithinSixteenToAHundred) {
+  // The path's tool-point motion bound (ToolMotionBound: 1 per m of d3, 0.05 m per rad) over
+  // 0.25 mm, plus the 6 fixed end points.
+  const Configuration a = Configuration::Zero(4);
+  Configuration b = a;
+  b[kD3] = 5e-3;  // 5 mm: 20 + 6
+  EXPECT_EQ(AutomaticControlPoints({a, b}), 26);
+  b[kD3] = 1e-3;  // 1 mm: 4 + 6, raised to the least
+  EXPECT_EQ(AutomaticControlPoints({a, b}), 16);
+  b[kTheta1] = 0.5;  // 25 mm of tool motion and 1 mm: capped
+  EXPECT_EQ(AutomaticControlPoints({a, b}), 100);
+  // Two per waypoint interval at the least: 20 intervals of 0.1 mm.
+  std::vector<Configuration> many;
+  for (int k = 0; k <= 20; ++k) {
+    Configuration x = a;
+    x[kD3] = 1e-4 * k;
+    many.push_back(x);
+  }
+  EXPECT_EQ(AutomaticControlPoints(many), 46);
+}
+
 }  // namespace
 }  // namespace sclera

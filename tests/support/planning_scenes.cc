@@ -11,6 +11,9 @@ namespace {
 
 constexpr double kMm = 1e-3;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr float kNaNf = std::numeric_limits<float>::quiet_NaN();
+// The retina's thickness in the posterior scene.
+constexpr double kRetinaThickness = 0.25 * kMm;
 
 // Posts rise from the iris to this far below the endothelium (a slit of aqueous the model
 // needs between two surfaces): for the tool, a wall.
@@ -23,6 +26,49 @@ bool InPost(const std::vector<Post>& posts, double x, double y) {
     if (std::hypot(x - p.x, y - p.y) <= p.radius) return true;
   }
   return false;
+}
+
+// The arm docked with its RCM on the scene's incision and the tool at rest along u0 (z_B along
+// u0): joint 1 turns about z_B over 70°, so the base is turned about u0 to centre those sectors
+// on the eye's lateral extent. With SceneOptions::assembly_error_seed, the true arm has link
+// errors of the paper's scale and the calibration is the truth.
+void Dock(PlanningScene* scene, const Eigen::Vector3d& u0) {
+  scene->robot = LoadRobotDescription(Iriss2RobotFile());
+  const Eigen::Matrix3d R_align =
+      Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), u0).toRotationMatrix();
+  const Eigen::Matrix3d R_MB = Eigen::AngleAxisd(0.6, u0).toRotationMatrix() * R_align;
+  Calibration nominal =
+      Calibration::Nominal(scene->robot, "left", RigidTransform(R_MB, scene->p_M_incision));
+  if (scene->options.assembly_error_seed) {
+    SimulationOptions o;
+    o.seed = *scene->options.assembly_error_seed;
+    o.calibration_poses = 0;
+    o.validation_poses = 0;
+    // Link errors only: the CT (the docking) is where the incision is, by construction.
+    o.errors.ct_position = 0.0;
+    o.errors.ct_angle = 0.0;
+    nominal = SimulateMeasurements(scene->robot, nominal, o).truth;
+  }
+  scene->calibration = nominal;
+  scene->arm = std::make_unique<CalibratedArm>(scene->robot, scene->calibration);
+}
+
+// A straight shaft 30 mm long (the part outside the eye is in air) and the checker, with the
+// incision's wound a port of `port_radius`.
+void AddShaftAndPort(PlanningScene* scene, double port_radius) {
+  ToolDescription& t = scene->tool;
+  t.name = "shaft";
+  t.shaft_radius = scene->options.shaft_radius;
+  t.shaft_length = 30 * kMm;
+  ToolPrimitive p;
+  p.name = "shaft";
+  p.shape = PrimitiveShape::kCylinder;
+  p.from_T = Eigen::Vector3d(0, 0, -t.shaft_length);
+  p.to_T = Eigen::Vector3d::Zero();
+  p.radius = p.radius_to = scene->options.shaft_radius;
+  t.parts.push_back(p);
+  const IncisionPort port{scene->p_M_incision, port_radius, true};
+  scene->checker = std::make_unique<ToolCollisionChecker>(*scene->model, scene->tool, port);
 }
 
 }  // namespace
@@ -59,7 +105,6 @@ PlanningProblem PlanningScene::Problem(const Configuration& start, const Eigen::
 std::unique_ptr<PlanningScene> MakeAnteriorScene(const SceneOptions& options) {
   auto scene = std::make_unique<PlanningScene>();
   scene->options = options;
-  scene->robot = LoadRobotDescription(Iriss2RobotFile());
 
   // The incision: mid-thickness of the cornea at `incision_radius` on the −x side.
   const double xi = -options.incision_radius;
@@ -67,26 +112,8 @@ std::unique_ptr<PlanningScene> MakeAnteriorScene(const SceneOptions& options) {
       xi, 0.0,
       0.5 * (PlanningScene::CorneaAnterior(xi, 0) + PlanningScene::CorneaPosterior(xi, 0)));
   // The arm docked with its RCM on the incision and the tool at rest pointing into the eye,
-  // toward the pupil and down: z_B along u0. Joint 1 turns about z_B over 70°, so the base is
-  // turned about u0 to centre those sectors on the chamber's lateral extent.
-  const Eigen::Vector3d u0 = Eigen::Vector3d(1.0, 0.0, 0.15).normalized();
-  const Eigen::Matrix3d R_align =
-      Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), u0).toRotationMatrix();
-  const Eigen::Matrix3d R_MB = Eigen::AngleAxisd(0.6, u0).toRotationMatrix() * R_align;
-  Calibration nominal =
-      Calibration::Nominal(scene->robot, "left", RigidTransform(R_MB, scene->p_M_incision));
-  if (options.assembly_error_seed) {
-    SimulationOptions o;
-    o.seed = *options.assembly_error_seed;
-    o.calibration_poses = 0;
-    o.validation_poses = 0;
-    // Link errors only: the CT (the docking) is where the incision is, by construction.
-    o.errors.ct_position = 0.0;
-    o.errors.ct_angle = 0.0;
-    nominal = SimulateMeasurements(scene->robot, nominal, o).truth;
-  }
-  scene->calibration = nominal;
-  scene->arm = std::make_unique<CalibratedArm>(scene->robot, scene->calibration);
+  // toward the pupil and down.
+  Dock(scene.get(), Eigen::Vector3d(1.0, 0.0, 0.15).normalized());
 
   // The anatomy, surfaces sampled on the grid.
   GeometricScan scan;
@@ -129,39 +156,93 @@ std::unique_ptr<PlanningScene> MakeAnteriorScene(const SceneOptions& options) {
   anatomy.margins[static_cast<int>(Tissue::kUnknown)] = options.unknown_margin;
   scene->model = std::make_unique<AnatomyModel>(scan, EyeKind::kAnterior, anatomy);
 
-  // A straight shaft 30 mm long: the part outside the eye is in air.
-  ToolDescription& t = scene->tool;
-  t.name = "shaft";
-  t.shaft_radius = options.shaft_radius;
-  t.shaft_length = 30 * kMm;
-  ToolPrimitive p;
-  p.name = "shaft";
-  p.shape = PrimitiveShape::kCylinder;
-  p.from_T = Eigen::Vector3d(0, 0, -t.shaft_length);
-  p.to_T = Eigen::Vector3d::Zero();
-  p.radius = p.radius_to = options.shaft_radius;
-  t.parts.push_back(p);
   // The port: the incision's wound through the cornea's thickness.
-  const IncisionPort port{scene->p_M_incision, 0.8 * kMm, true};
-  scene->checker = std::make_unique<ToolCollisionChecker>(*scene->model, scene->tool, port);
+  AddShaftAndPort(scene.get(), 0.8 * kMm);
   return scene;
 }
 
+std::unique_ptr<PlanningScene> MakePosteriorScene(const SceneOptions& options) {
+  auto scene = std::make_unique<PlanningScene>();
+  scene->options = options;
+  // The globe: the ILM a sphere of radius 11 mm about (0, 0, z_c), the window's top (z = 0) the
+  // plane of the pars plana ring of radius 10 mm, so z_c = √(11² − 10²) mm. Within the ring the
+  // scan sees the vitreous down to the retina; beyond it (the wall) is unknown.
+  constexpr double kR = 11.0 * kMm, kRing = 10.0 * kMm;
+  const double zc = std::sqrt(kR * kR - kRing * kRing);
+  // The incision mid-wall at the ring, the tool at rest toward the posterior pole.
+  scene->p_M_incision = Eigen::Vector3d(-kRing - 0.2 * kMm, 0.0, -0.2 * kMm);
+  Dock(scene.get(), (Eigen::Vector3d(0.0, 0.0, zc + kR) - scene->p_M_incision).normalized());
+
+  GeometricScan scan;
+  scan.grid = LateralGrid{221, 221, -11.0 * kMm, -11.0 * kMm, 0.1 * kMm, 0.1 * kMm};
+  scan.in_view.assign(scan.grid.size(), false);
+  scan.bottom.assign(scan.grid.size(), std::numeric_limits<float>::quiet_NaN());
+  GeometricSurface ilm{"ilm", std::vector<float>(scan.grid.size(), kNaNf)};
+  GeometricSurface rpe{"rpe", std::vector<float>(scan.grid.size(), kNaNf)};
+  for (std::int64_t j = 0; j < scan.grid.ny; ++j) {
+    for (std::int64_t i = 0; i < scan.grid.nx; ++i) {
+      const double x = scan.grid.X(i), y = scan.grid.Y(j);
+      const std::int64_t n = scan.grid.Index(i, j);
+      const double r = std::hypot(x, y);
+      if (r > kRing) continue;
+      const double z = PlanningScene::PosteriorIlm(x, y);
+      scan.in_view[n] = true;
+      ilm.z[n] = static_cast<float>(z);
+      rpe.z[n] = static_cast<float>(z + kRetinaThickness);
+      scan.bottom[n] = static_cast<float>(z + kRetinaThickness + 0.5 * kMm);
+    }
+  }
+  scan.surfaces = {ilm, rpe};
+  AnatomyOptions anatomy;
+  anatomy.build_octree = false;
+  anatomy.margins[static_cast<int>(Tissue::kRetina)] = options.retina_margin;
+  anatomy.margins[static_cast<int>(Tissue::kChoroid)] = options.retina_margin;
+  anatomy.margins[static_cast<int>(Tissue::kUnknown)] = options.unknown_margin;
+  scene->model = std::make_unique<AnatomyModel>(scan, EyeKind::kPosterior, anatomy);
+  // The port: the wound through the sclera's thickness at the pars plana.
+  AddShaftAndPort(scene.get(), 0.8 * kMm);
+  return scene;
+}
+
+double PlanningScene::PosteriorIlm(double x, double y) {
+  constexpr double kR = 11.0 * kMm, kRing = 10.0 * kMm;
+  const double zc = std::sqrt(kR * kR - kRing * kRing);
+  return zc + std::sqrt(std::max(kR * kR - x * x - y * y, 0.0));
+}
+
 std::optional<Configuration> RandomValidConfiguration(const PlanningProblem& problem,
-                                                      std::mt19937_64& rng, int tries) {
+                                                      std::mt19937_64& rng, int tries,
+                                                      double d3_min, double d3_max) {
   std::uniform_real_distribution<double> u(0.0, 1.0);
   const DofLimits& l = problem.limits();
   for (int k = 0; k < tries; ++k) {
     Configuration x = problem.start();
     for (int i = 0; i < kArmDofs; ++i) {
       double lo = l.lower[i], hi = l.upper[i];
-      if (i == kD3) lo = 1e-3, hi = 9e-3;
+      if (i == kD3) lo = d3_min, hi = d3_max;
       if (i == kTheta4) lo = -M_PI, hi = M_PI;
       x[i] = lo + u(rng) * (hi - lo);
     }
     if (problem.IsValid(x)) return x;
   }
   return std::nullopt;
+}
+
+LongMove LongestMove(const PlanningProblem& problem, std::mt19937_64& rng, int count, double d3_min,
+                     double d3_max) {
+  std::vector<Configuration> valid;
+  for (int k = 0; k < count; ++k) {
+    if (auto x = RandomValidConfiguration(problem, rng, 20000, d3_min, d3_max)) valid.push_back(*x);
+  }
+  LongMove move;
+  for (const Configuration& a : valid) {
+    for (const Configuration& b : valid) {
+      const double d =
+          (problem.ToolPose(a).translation() - problem.ToolPose(b).translation()).norm();
+      if (d > move.tip_distance) move = {a, b, d};
+    }
+  }
+  return move;
 }
 
 std::optional<Eigen::Vector3d> TipInIris(const PlanningProblem& problem, double depth) {

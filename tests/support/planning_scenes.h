@@ -35,6 +35,8 @@ struct SceneOptions {
   /// Margins [m]: cornea (endothelium), iris and posts, capsule, unknown.
   double cornea_margin = 0.1e-3, iris_margin = 0.1e-3, capsule_margin = 0.2e-3,
          unknown_margin = 0.05e-3;
+  /// The posterior scene's retina (and choroid) margin [m].
+  double retina_margin = 0.2e-3;
   /// When set, the arm's true geometry has assembly errors of the paper's scale (seeded) and
   /// the calibration is the truth: its tool lines miss the nominal RCM by tenths of a mm.
   std::optional<std::uint64_t> assembly_error_seed;
@@ -55,6 +57,8 @@ struct PlanningScene {
   [[nodiscard]] static double CorneaAnterior(double x, double y);
   [[nodiscard]] static double CorneaPosterior(double x, double y);
   [[nodiscard]] static double IrisAnterior(double x, double y);  ///< NaN in the pupil
+  /// The posterior scene's ILM depth at lateral (x, y) [m].
+  [[nodiscard]] static double PosteriorIlm(double x, double y);
   /// A problem in this scene from `start` to a tip goal.
   [[nodiscard]] PlanningProblem Problem(const Configuration& start, const Eigen::Vector3d& goal,
                                         double rcm_bound = 50e-6, bool stage_dofs = false) const;
@@ -63,17 +67,36 @@ struct PlanningScene {
 /// Builds the scene (the anatomy without its occupancy tree: the planner needs distances only).
 [[nodiscard]] std::unique_ptr<PlanningScene> MakeAnteriorScene(const SceneOptions& options = {});
 
-/// A configuration whose tip lies in the anterior chamber with every margin kept (the RCM
-/// bound of `problem`), drawn uniformly over the joint limits with d3 in [1, 9] mm; the stage
-/// at the problem's start. Gives up (nullopt) after `tries`.
+/// A posterior segment, truth known by construction: the ILM a sphere of radius 11 mm (the
+/// globe's inner wall), the retina 0.25 mm thick on it, the scan's window from the plane of a
+/// pars plana ring of radius 10 mm (z = 0) down; beyond the ring the wall, unknown. The incision
+/// mid-wall at the ring on the −x side, the tool at rest toward the posterior pole; the vitreous
+/// is ~15 mm deep and 20 mm across, room for 20 mm moves. Grid 22 mm × 22 mm at 0.1 mm.
+[[nodiscard]] std::unique_ptr<PlanningScene> MakePosteriorScene(const SceneOptions& options = {});
+
+/// A configuration whose tip lies in the eye with every margin kept (the RCM bound of
+/// `problem`), drawn uniformly over the joint limits with d3 in [d3_min, d3_max] (the anterior
+/// chamber's default: 1–9 mm); the stage at the problem's start. Gives up (nullopt) after
+/// `tries`.
 [[nodiscard]] std::optional<Configuration> RandomValidConfiguration(const PlanningProblem& problem,
                                                                     std::mt19937_64& rng,
-                                                                    int tries = 20000);
+                                                                    int tries = 20000,
+                                                                    double d3_min = 1e-3,
+                                                                    double d3_max = 9e-3);
 
 /// A tip `depth` under the iris' anterior surface that the arm reaches (found along its tool
 /// lines by forward kinematics, so an IK solution exists by construction), or nullopt.
 [[nodiscard]] std::optional<Eigen::Vector3d> TipInIris(const PlanningProblem& problem,
                                                        double depth);
+
+/// The two farthest apart tips among `count` seeded valid configurations
+/// (RandomValidConfiguration with d3 in [d3_min, d3_max]) and their distance [m].
+struct LongMove {
+  Configuration from, to;
+  double tip_distance = 0.0;
+};
+[[nodiscard]] LongMove LongestMove(const PlanningProblem& problem, std::mt19937_64& rng, int count,
+                                   double d3_min, double d3_max);
 
 /// A configuration putting the tip on p_M that the continuous check can leave (IK, both θ2
 /// branches), or nullopt.
