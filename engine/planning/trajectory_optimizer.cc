@@ -595,9 +595,9 @@ void CheckArguments(const PlanningProblem& problem, const std::vector<Configurat
     }
   }
   if (options.control_points != 0 && options.control_points < 8) {
-    throw std::invalid_argument(
-        fmt::format("trajectory optimizer: control_points = {}; 0 (automatic) or at least 8 expected",
-                    options.control_points));
+    throw std::invalid_argument(fmt::format(
+        "trajectory optimizer: control_points = {}; 0 (automatic) or at least 8 expected",
+        options.control_points));
   }
   if (!(options.rcm_fraction > 0.0 && options.rcm_fraction <= 1.0)) {
     throw std::invalid_argument(fmt::format(
