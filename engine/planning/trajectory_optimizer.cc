@@ -619,6 +619,10 @@ void CheckArguments(const PlanningProblem& problem, const std::vector<Configurat
 }  // namespace
 
 int AutomaticControlPoints(const std::vector<Configuration>& path) {
+  // A straight joint-space line keeps its shape: the control points only time it, and a few do
+  // that as well as many (the 18 mm posterior move: 1.39 s with 16, 1.65 s with 100).
+  constexpr int kLeast = 16;
+  if (path.size() <= 2) return kLeast;
   double motion = 0.0;
   for (std::size_t k = 1; k < path.size(); ++k) motion += ToolMotionBound(path[k] - path[k - 1]);
   // Three fixed points at each end, one more per kKnotMotion of the path's tool-point motion
@@ -626,7 +630,7 @@ int AutomaticControlPoints(const std::vector<Configuration>& path) {
   constexpr double kKnotMotion = 0.25e-3;  // [m]
   const double wanted = 6.0 + std::ceil(motion / kKnotMotion);
   const double corners = 6.0 + 2.0 * static_cast<double>(path.size() - 1);
-  return static_cast<int>(std::clamp(std::max(wanted, corners), 16.0, 100.0));
+  return static_cast<int>(std::clamp(std::max(wanted, corners), double{kLeast}, 100.0));
 }
 
 namespace {

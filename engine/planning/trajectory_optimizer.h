@@ -31,9 +31,10 @@ struct OptimizerOptions {
   bool limited_memory = false;
 };
 
-/// The control points a path needs: 6 fixed (the ends at rest) and one per 0.25 mm of its
-/// tool-point motion bound (ToolMotionBound along its waypoints), at least two per waypoint
-/// interval; within [16, 100]. A short move gets a small problem; a 20 mm one the full 100.
+/// The control points a path needs: a straight one (two waypoints) 16 — its shape is fixed, the
+/// control points only time it; one with corners 6 fixed (the ends at rest) and one per 0.25 mm
+/// of its tool-point motion bound (ToolMotionBound along its waypoints), at least two per
+/// waypoint interval, within [16, 100].
 [[nodiscard]] int AutomaticControlPoints(const std::vector<Configuration>& path);
 
 /// What the optimizer returned.

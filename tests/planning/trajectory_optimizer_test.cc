@@ -361,17 +361,20 @@ TEST(TrajectoryOptimizer, RejectsInvalidArguments) {
   EXPECT_THROW((void)OptimizeTrajectory(problem, {*a, *a}, few), std::invalid_argument);
 }
 
-TEST(AutomaticControlPoints, GrowWithTheToolsMotionWithinSixteenToAHundred) {
-  // The path's tool-point motion bound (ToolMotionBound: 1 per m of d3, 0.05 m per rad) over
-  // 0.25 mm, plus the 6 fixed end points.
+TEST(AutomaticControlPoints, SixteenForAStraightPathElseGrowWithTheToolsMotion) {
+  // A path with a corner: its tool-point motion bound (ToolMotionBound: 1 per m of d3, 0.05 m
+  // per rad) over 0.25 mm, plus the 6 fixed end points, within [16, 100].
   const Configuration a = Configuration::Zero(4);
-  Configuration b = a;
-  b[kD3] = 5e-3;  // 5 mm: 20 + 6
-  EXPECT_EQ(AutomaticControlPoints({a, b}), 26);
-  b[kD3] = 1e-3;  // 1 mm: 4 + 6, raised to the least
-  EXPECT_EQ(AutomaticControlPoints({a, b}), 16);
-  b[kTheta1] = 0.5;  // 25 mm of tool motion and 1 mm: capped
-  EXPECT_EQ(AutomaticControlPoints({a, b}), 100);
+  const auto via = [&](double d3, double theta1) {
+    Configuration mid = a, end = a;
+    mid[kD3] = 0.5 * d3;
+    end[kD3] = d3;
+    end[kTheta1] = theta1;
+    return std::vector<Configuration>{a, mid, end};
+  };
+  EXPECT_EQ(AutomaticControlPoints(via(5e-3, 0.0)), 26);   // 5 mm: 20 + 6
+  EXPECT_EQ(AutomaticControlPoints(via(1e-3, 0.0)), 16);   // 1 mm: 4 + 6, raised to the least
+  EXPECT_EQ(AutomaticControlPoints(via(1e-3, 0.5)), 100);  // 25 mm of tool motion and 1: capped
   // Two per waypoint interval at the least: 20 intervals of 0.1 mm.
   std::vector<Configuration> many;
   for (int k = 0; k <= 20; ++k) {
@@ -380,6 +383,10 @@ TEST(AutomaticControlPoints, GrowWithTheToolsMotionWithinSixteenToAHundred) {
     many.push_back(x);
   }
   EXPECT_EQ(AutomaticControlPoints(many), 46);
+  // A straight path, however long.
+  Configuration far = a;
+  far[kTheta1] = 0.5;
+  EXPECT_EQ(AutomaticControlPoints({a, far}), 16);
 }
 
 }  // namespace
