@@ -1,7 +1,8 @@
 // Speed of planning on the analytic anterior-segment scene (tests/support/planning_scenes.h):
-// RRTConnect + Ipopt (100 control points) + validation at 1 kHz of the longest move among
-// seeded random pairs of valid configurations, and a re-plan (stage recentring and the rest)
-// after the eye moved. Targets: plan + optimize + validate ≤ 50 ms; re-plan ≤ 20 ms.
+// RRTConnect + Ipopt (AutomaticControlPoints) + validation at 1 kHz of the longest move among
+// seeded random pairs of valid configurations, a move around a post, the longest move across the
+// posterior scene's vitreous, and a re-plan (stage recentring and the rest) after the eye moved.
+// Targets: plan + optimize + validate a long move ≤ 50 ms; re-plan ≤ 20 ms.
 //
 //   build/bench/planning_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 
