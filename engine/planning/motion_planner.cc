@@ -45,17 +45,6 @@ MotionPlan Failed(PlanStatus status, std::string message) {
 
 }  // namespace
 
-Configuration Recentred(const PlanningProblem& problem, Configuration x) {
-  for (int it = 0; it < 8; ++it) {
-    Eigen::Matrix<double, 3, Eigen::Dynamic> J;
-    const Eigen::Vector3d r = problem.RcmResidual(x, &J);
-    if (r.norm() < 1e-10) break;
-    const Eigen::Matrix3d Js = J.rightCols<kStageDofs>();
-    x.tail<kStageDofs>() -= Js.completeOrthogonalDecomposition().solve(r);
-  }
-  return x;
-}
-
 double MotionPlan::duration() const {
   double d = 0.0;
   for (const MotionSegment& s : segments) d += s.trajectory.duration();
@@ -181,8 +170,8 @@ MotionPlan Replan(const PlanningProblem& problem, const MotionPlannerOptions& op
   if (problem.RcmError(target) > problem.rcm_bound()) {
     return Failed(PlanStatus::kInvalidStart,
                   fmt::format("re-planning: the stage cannot bring the tool line within {:.4f} "
-                              "mm of the incision",
-                              problem.rcm_bound() * 1e3));
+                              "mm of the incision: its limits stop it {:.4f} mm from it",
+                              problem.rcm_bound() * 1e3, problem.RcmError(target) * 1e3));
   }
   MotionPlan rest = PlanMotion(problem.WithStart(target), options);
   rest.validate_time += recentre_validate;

@@ -48,11 +48,6 @@ struct MotionPlan {
   [[nodiscard]] TrajectorySamples Samples() const;
 };
 
-/// x with the stage moved so that its tool line passes through the incision, the joints held:
-/// Gauss–Newton on the RCM residual over the stage's three axes (its Jacobian has rank 2: the
-/// minimum-norm step moves the stage perpendicular to the tool axis only). x must hold the stage.
-[[nodiscard]] Configuration Recentred(const PlanningProblem& problem, Configuration x);
-
 /// Plan (OMPL), optimize (Ipopt) and validate at the sample rate. Expected failures are
 /// statuses with a message: an invalid start or goal, no path in time, an optimizer that finds
 /// no feasible trajectory, a trajectory that breaks the safety contract.

@@ -652,6 +652,25 @@ std::vector<Configuration> ReachingConfigurations(const PlanningProblem& problem
   return reached;
 }
 
+// With the stage planned: x (tip on the goal at the start's stage) brought towards the RCM by
+// moving the stage and the arm in turn — the stage onto the incision with the joints held
+// (Recentred), then the arm back onto the goal at that stage (IK seeded from x's joints) —
+// until the RCM error is far below its bound or the stage is at its limits. Each half keeps the
+// arm on x's branch; OntoRcm's joint-and-stage steps alone need not: with the tip near the RCM
+// a turn of θ1 barely moves either, and the minimum-norm steps can take it half a turn, out of
+// its limits.
+Configuration Alternated(const PlanningProblem& problem, Configuration x) {
+  const double roll = x[kTheta4];
+  for (int round = 0; round < 6 && problem.RcmError(x) > 1e-3 * problem.rcm_bound(); ++round) {
+    x = Recentred(problem, x);
+    const IkResult ik = problem.arm().InverseKinematicsInM(problem.goal().p_M_tip, roll,
+                                                           problem.Stage(x), problem.Joints(x));
+    if (!Reached(ik.status)) break;
+    x.head<kArmDofs>() = ik.q;
+  }
+  return x;
+}
+
 // With the stage planned: x (tip on the goal at the start's stage) moved onto the RCM, the tip
 // held on the goal. Gauss–Newton on [p_tip − goal; Eᵀ r] (5 equations) over θ1, θ2, d3 and the
 // stage (θ4 held at the goal's roll), minimum-norm steps in OMPL's coordinates (the quickest
@@ -698,7 +717,7 @@ Goals FindGoals(const PlanningProblem& problem) {
   if (problem.stage_dofs()) {
     const Coordinates c(problem);
     for (const Configuration& x : reached) {
-      const std::optional<Configuration> y = OntoRcm(problem, c, x);
+      const std::optional<Configuration> y = OntoRcm(problem, c, Alternated(problem, x));
       if (y && problem.IsValid(*y) && problem.SatisfiesGoal(*y) &&
           Unleavable(problem, *y).empty()) {
         out.configurations.push_back(*y);

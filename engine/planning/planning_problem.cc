@@ -3,8 +3,10 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <vector>
 
 #include <fmt/format.h>
+#include <Eigen/QR>
 
 #include "geometry/kinematics/joint_limits.h"
 
@@ -358,6 +360,60 @@ std::string_view ToString(PlanningProblem::Violation v) {
       return "not_finite";
   }
   return "none";
+}
+
+Configuration Recentred(const PlanningProblem& problem, Configuration x) {
+  if (!problem.stage_dofs() || x.size() != problem.dofs()) {
+    throw std::invalid_argument("recentring: the problem must plan the stage and x hold it");
+  }
+  const DofLimits& limits = problem.limits();
+  for (int iteration = 0; iteration < 3; ++iteration) {
+    Eigen::Matrix<double, 3, Eigen::Dynamic> J;
+    const Eigen::Vector3d r = problem.RcmResidual(x, &J);
+    if (r.norm() < 1e-10) break;
+    const Eigen::Matrix3d Js = J.rightCols<kStageDofs>();
+    const Eigen::Vector3d s = x.segment<kStageDofs>(kArmDofs);
+    // A reading already beyond a limit counts as on it: it may stay, not go further out.
+    const Eigen::Vector3d lo = (limits.lower.segment<kStageDofs>(kArmDofs) - s).cwiseMin(0.0);
+    const Eigen::Vector3d hi = (limits.upper.segment<kStageDofs>(kArmDofs) - s).cwiseMax(0.0);
+    // min |r + J_s δ|² over the box lo ≤ δ ≤ hi, exactly: for each of the 27 choices of each axis
+    // free, on its lower or on its upper limit, the least-squares (minimum-norm) step over the
+    // free axes; the best of those inside the box (δ = 0 is, so there is one).
+    Eigen::Vector3d best = Eigen::Vector3d::Zero();
+    double best_cost = r.squaredNorm();
+    for (int choice = 0; choice < 27; ++choice) {
+      Eigen::Vector3d delta = Eigen::Vector3d::Zero();
+      std::vector<int> free;
+      for (int k = 0, c = choice; k < 3; ++k, c /= 3) {
+        if (c % 3 == 0)
+          free.push_back(k);
+        else
+          delta[k] = c % 3 == 1 ? lo[k] : hi[k];
+      }
+      const Eigen::Vector3d rest = r + Js * delta;
+      if (!free.empty()) {
+        Eigen::MatrixXd A(3, free.size());
+        for (std::size_t f = 0; f < free.size(); ++f) A.col(f) = Js.col(free[f]);
+        // J_s has rank 2 only up to rounding: a relative threshold keeps the tool axis out.
+        Eigen::CompleteOrthogonalDecomposition<Eigen::MatrixXd> cod;
+        cod.setThreshold(1e-9);
+        cod.compute(A);
+        const Eigen::VectorXd step = cod.solve(-rest);
+        for (std::size_t f = 0; f < free.size(); ++f) delta[free[f]] = step[f];
+      }
+      if (((delta - lo).array() < -1e-15).any() || ((delta - hi).array() > 1e-15).any()) continue;
+      delta = delta.cwiseMax(lo).cwiseMin(hi);
+      const double cost = (r + Js * delta).squaredNorm();
+      // Among equally good steps (the tool axis moves nothing) the shortest.
+      const double tie = 1e-12 * r.squaredNorm();
+      if (cost < best_cost - tie || (cost <= best_cost + tie && delta.norm() < best.norm())) {
+        best = delta;
+        best_cost = std::min(best_cost, cost);
+      }
+    }
+    x.segment<kStageDofs>(kArmDofs) = s + best;
+  }
+  return x;
 }
 
 }  // namespace sclera

@@ -146,6 +146,15 @@ class PlanningProblem {
 
 [[nodiscard]] std::string_view ToString(PlanningProblem::Violation v);
 
+/// x with the stage moved, the joints held, so that its tool line passes as near the incision as
+/// the stage's limits allow (through it when they allow that). The stage translates the tool
+/// line, so the RCM residual is affine in the stage reading s, with a Jacobian J_s of rank 2 (its
+/// null direction the tool axis): the step is the least-squares one within the limits (the
+/// shortest of those, so perpendicular to the axis when the limits allow). Since every fraction
+/// of it is within the limits too, the RCM error only falls along the straight stage move from x
+/// to the result. x must hold the stage (stage_dofs()).
+[[nodiscard]] Configuration Recentred(const PlanningProblem& problem, Configuration x);
+
 /// An upper bound on how far any tool point inside the eye — and the tool line's distance from
 /// a fixed point — moves over a straight motion by `delta`: rotations by their angle times a
 /// lever of 50 mm (far more than any intraocular distance from the RCM), insertion and stage

@@ -8,6 +8,7 @@
 #include <utility>
 #include <vector>
 
+#include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
 #include "engine/planning/trajectory_io.h"
@@ -233,6 +234,81 @@ TEST(MotionPlanner, ReplansAfterTheEyeMovedAndKeepsEveryConstraint) {
       (moved.ToolPose(rest.q.col(rest.size() - 1)).translation() - moved.goal().p_M_tip).norm(),
       moved.goal().tolerance);
   EXPECT_LT((moved.goal().p_M_tip - X_MnewM * problem->goal().p_M_tip).norm(), 1e-12);
+}
+
+// A stage that may move only 3 µm cannot follow a 30 µm eye motion: the re-plan says so, and
+// how far from the incision its limits leave the tool line.
+TEST(MotionPlanner, ReplanningSaysWhenTheStageCannotFollowTheEye) {
+  test::SceneOptions o;
+  o.assembly_error_seed = 7;
+  auto scene = test::MakeAnteriorScene(o);
+  std::mt19937_64 rng(23);
+  const PlanningProblem probe =
+      scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero(), 1.0, true);
+  StageMotionLimits tight;
+  tight.range = 3 * kUm;
+  std::optional<PlanningProblem> problem;
+  // A start with room to spare at the incision: the eye's motion must not press the shaft.
+  for (int trial = 0; trial < 50 && !problem; ++trial) {
+    const std::optional<Configuration> a = test::RandomValidConfiguration(probe, rng);
+    ASSERT_TRUE(a);
+    const Configuration start = Recentred(probe, *a);
+    GoalSpec goal;
+    goal.p_M_tip = probe.ToolPose(start).translation();
+    const PlanningProblem p(*scene->arm, *scene->checker, scene->p_M_incision, 10 * kUm, start,
+                            goal, true, tight);
+    if (p.IsValid(start) && p.MarginDistance(start) > 60 * kUm) problem = p;
+  }
+  ASSERT_TRUE(problem);
+  const Configuration start = problem->start();
+  const Eigen::Vector3d axis = problem->ToolPose(start).rotation().col(2);
+  const RigidTransform X_MnewM(Eigen::Matrix3d::Identity(),
+                               axis.cross(Eigen::Vector3d::UnitZ()).normalized() * 30 * kUm);
+  scene->model->Repose(X_MnewM);
+  const MotionPlan again = Replan(MovedProblem(*problem, X_MnewM, start));
+  EXPECT_EQ(again.status, PlanStatus::kInvalidStart);
+  EXPECT_THAT(again.message, ::testing::MatchesRegex(".*within 0.0100 mm of the incision: its "
+                                                     "limits stop it 0.0[0-9]+ mm from it.*"));
+}
+
+// With assembly errors a goal the arm reaches at the start's stage can leave its tool line off
+// the incision; the stage must then move too. Goals the arm misses from the start's stage by
+// more than the bound are planned, end on the goal, keep every constraint and move the stage.
+TEST(MotionPlanner, MovesTheStageToReachAGoalTheArmMissesFromTheStartsStage) {
+  test::SceneOptions o;
+  o.assembly_error_seed = 7;
+  const auto scene = test::MakeAnteriorScene(o);
+  std::mt19937_64 rng(41);
+  const double bound = 20 * kUm;
+  const PlanningProblem probe =
+      scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero(), 1.0, true);
+  int planned = 0;
+  for (int trial = 0; trial < 200 && planned < 3; ++trial) {
+    const auto a = test::RandomValidConfiguration(probe, rng);
+    const auto b = test::RandomValidConfiguration(probe, rng);
+    ASSERT_TRUE(a && b);
+    const Configuration start = Recentred(probe, *a), target = Recentred(probe, *b);
+    const Eigen::Vector3d goal = probe.ToolPose(target).translation();
+    const PlanningProblem p = scene->Problem(start, goal, bound, true);
+    // The tip and the incision fix the tool line: the goal is valid when `target` is.
+    if (!p.IsValid(start) || !p.IsValid(target)) continue;
+    // Only goals whose IK at the start's stage leaves the tool line off the incision.
+    const IkResult ik =
+        p.arm().InverseKinematicsInM(goal, start[kTheta4], p.Stage(start), p.Joints(start));
+    if (!Reached(ik.status)) continue;
+    Configuration at_start_stage = start;
+    at_start_stage.head<kArmDofs>() = ik.q;
+    if (p.RcmError(at_start_stage) <= bound) continue;
+    const MotionPlan plan = PlanMotion(p);
+    ASSERT_TRUE(plan.ok()) << ToString(plan.status) << ": " << plan.message;
+    const TrajectorySamples s = plan.Samples();
+    ExpectSafe(p, s, bound);
+    const Configuration end = s.q.col(s.size() - 1);
+    EXPECT_LT((p.ToolPose(end).translation() - goal).norm(), p.goal().tolerance);
+    EXPECT_GT((p.Stage(end) - p.Stage(start)).norm(), 1 * kUm);
+    ++planned;
+  }
+  EXPECT_EQ(planned, 3);
 }
 
 TEST(MotionPlanner, WritesTheTrajectoryFileAndReport) {

@@ -1,6 +1,7 @@
 #include "engine/planning/planning_problem.h"
 
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -117,6 +118,77 @@ TEST(PlanningProblem, ChecksNameWhatIsBroken) {
   EXPECT_EQ(problem.Check(nan), PlanningProblem::Violation::kNotFinite);
   EXPECT_THROW((void)scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero(), 0.0),
                std::invalid_argument);
+}
+
+// Recentring moves the stage alone: through the incision, perpendicular to the tool axis, when
+// its limits allow; else as near as they allow (against an exhaustive search of the box), the
+// RCM error falling all along the straight stage move.
+TEST(PlanningProblem, RecentringComesAsNearTheIncisionAsTheStageLimitsAllow) {
+  test::SceneOptions o;
+  o.assembly_error_seed = 7;  // tool lines that miss the incision
+  const auto scene = test::MakeAnteriorScene(o);
+  const PlanningProblem probe =
+      scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero(), 1.0, true);
+  std::mt19937_64 rng(5);
+  StageMotionLimits tight;
+  tight.range = 3 * kUm;
+  int bound_by_limits = 0, interior = 0;
+  for (int k = 0; k < 8; ++k) {
+    const std::optional<Configuration> x = test::RandomValidConfiguration(probe, rng);
+    ASSERT_TRUE(x);
+    const double before = probe.RcmError(*x);
+    ASSERT_GT(before, 5 * kUm);
+    const Configuration y = Recentred(probe, *x);
+    EXPECT_LT(probe.RcmError(y), 1e-9);
+    EXPECT_EQ(y.head<kArmDofs>(), x->head<kArmDofs>());
+    // The stage translates the whole arm: the tip moves with it, perpendicular to the axis unless
+    // a limit stops that (then it slides along the axis, which moves nothing, to stay inside).
+    const Eigen::Vector3d s = probe.Stage(y);
+    const DofLimits& pl = probe.limits();
+    if (((s - pl.lower.tail<kStageDofs>()).array() > 1e-9).all() &&
+        ((pl.upper.tail<kStageDofs>() - s).array() > 1e-9).all()) {
+      ++interior;
+      const RigidTransform X = probe.ToolPose(*x);
+      EXPECT_LT(
+          std::abs(X.rotation().col(2).dot(probe.ToolPose(y).translation() - X.translation())),
+          1e-12);
+    }
+
+    const PlanningProblem limited(*scene->arm, *scene->checker, scene->p_M_incision, 1.0, *x,
+                                  GoalSpec{}, true, tight);
+    const Configuration z = Recentred(limited, *x);
+    const DofLimits& l = limited.limits();
+    for (int i = 0; i < limited.dofs(); ++i) {
+      EXPECT_GE(z[i], l.lower[i]);
+      EXPECT_LE(z[i], l.upper[i]);
+    }
+    // Every reading of a 21³ grid over the box is at least as far.
+    double grid = std::numeric_limits<double>::infinity();
+    Configuration g = *x;
+    for (int i = 0; i <= 20; ++i) {
+      for (int j = 0; j <= 20; ++j) {
+        for (int m = 0; m <= 20; ++m) {
+          const Eigen::Vector3d f(i / 20.0, j / 20.0, m / 20.0);
+          g.tail<kStageDofs>() =
+              l.lower.tail<kStageDofs>() +
+              f.cwiseProduct(l.upper.tail<kStageDofs>() - l.lower.tail<kStageDofs>());
+          grid = std::min(grid, limited.RcmError(g));
+        }
+      }
+    }
+    const double after = limited.RcmError(z);
+    EXPECT_LE(after, grid + 1e-12);
+    if (after > 1e-9) ++bound_by_limits;
+    double previous = before;
+    for (int i = 1; i <= 20; ++i) {
+      const double e = limited.RcmError(*x + (z - *x) * (i / 20.0));
+      EXPECT_LE(e, previous + 1e-15);
+      previous = e;
+    }
+  }
+  // Most tool lines miss the incision by more than the 3 µm box can make up.
+  EXPECT_GE(bound_by_limits, 6);
+  EXPECT_GE(interior, 4);
 }
 
 }  // namespace
