@@ -2,7 +2,8 @@
 // from a straight joint-space path, on the longest straight move the analytic anterior scene
 // allows among seeded random pairs (its chamber is ~8 mm across where the tool reaches, so this
 // stands in for the ~20 mm class of moves in a real eye). Reports the median wall time and
-// Ipopt's iterations.
+// Ipopt's iterations. For comparison, the same path timed on its line without Ipopt (what the
+// optimizer does with a straight path by default), with 100 and with 16 control points.
 //
 //   build/bench/planning_optimizer_bench --benchmark_repetitions=5
 //       --benchmark_report_aggregates_only=true   (one command line)
@@ -59,6 +60,7 @@ void BM_OptimizeTrajectory(benchmark::State& state) {
   OptimizerOptions options;
   options.control_points = static_cast<int>(state.range(0));
   options.limited_memory = state.range(1) != 0;
+  options.straight_lines = state.range(2) != 0;
   OptimizerResult r;
   for (auto _ : state) {
     r = OptimizeTrajectory(problem, m.path, options);
@@ -70,11 +72,13 @@ void BM_OptimizeTrajectory(benchmark::State& state) {
   state.counters["tip_move_mm"] = m.tip_distance * 1e3;
 }
 
-// Second argument: 0 the exact Hessian of the objective (Gauss–Newton for the RCM rows), 1 Ipopt's
-// limited-memory approximation.
+// Arguments: the control points; 0 the exact Hessian of the objective (Gauss–Newton for the RCM
+// rows), 1 Ipopt's limited-memory approximation; 0 Ipopt, 1 a straight path timed on its line.
 BENCHMARK(BM_OptimizeTrajectory)
-    ->Args({100, 0})
-    ->Args({100, 1})
+    ->Args({100, 0, 0})
+    ->Args({100, 1, 0})
+    ->Args({100, 0, 1})
+    ->Args({16, 0, 1})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

@@ -127,6 +127,9 @@ MotionPlan PlanMotion(const PlanningProblem& problem, const MotionPlannerOptions
         [](const TrajectoryViolation& v) { return v.kind == "clearance" || v.kind == "motion"; });
     if (!clearance_only) break;
     optimizer.clearance_buffer *= 2.0;
+    // A straight path timed on its line stays on the checked segment; should that ever fail,
+    // Ipopt, with room to bend, tries next.
+    optimizer.straight_lines = false;
   }
   plan.total_time = Seconds(start);
   return plan;

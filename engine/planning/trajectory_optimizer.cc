@@ -13,6 +13,7 @@
 #include <vector>
 
 #include <fmt/format.h>
+#include <Eigen/Cholesky>
 #include <IpIpoptApplication.hpp>
 #include <IpSolveStatistics.hpp>
 #include <IpTNLP.hpp>
@@ -561,6 +562,14 @@ struct Violation {
   return worst;
 }
 
+[[nodiscard]] double SpacingForLimits(const SplineTrajectory& trajectory, const DofLimits& l);
+
+// The trajectory at the least knot spacing that meets every limit (SpacingForLimits).
+[[nodiscard]] SplineTrajectory Timed(SplineTrajectory t, const DofLimits& l) {
+  t.h = std::max(SpacingForLimits(t, l) * (1.0 + 1e-9), 1e-6);
+  return t;
+}
+
 // Knot spacing at which a trajectory with these control points meets every velocity,
 // acceleration and jerk limit exactly (the bounds scale as 1/h, 1/h², 1/h³).
 [[nodiscard]] double SpacingForLimits(const SplineTrajectory& trajectory, const DofLimits& l) {
@@ -686,6 +695,59 @@ namespace {
   return s;
 }
 
+// A straight path's motion on its line a → b: the control points c_p = a + s_p (b − a), the
+// objective the NLP's restricted to the line — with d = b − a, the jerk term α Σ (Δ³s)², α =
+// Σ_i (d_i / j_i)² / (the warm start's jerk term), and the deviation term w β Σ (s − s⁰)², β =
+// Σ_i (d_i / range_i)² — a quadratic in the free s_3 … s_{N−4} (the ends fixed at 0 and 1),
+// minimized exactly by its normal equations. No constraint row is needed: a curve whose control
+// points lie on the segment stays on it (convex hull), and the planner checked the segment
+// continuously against the whole contract. nullopt when some s_p leaves [0, 1] (the curve would
+// leave the segment), for the NLP to solve instead.
+[[nodiscard]] std::optional<SplineTrajectory> TimedOnTheLine(const Setup& setup,
+                                                             const Configuration& a,
+                                                             const Configuration& b) {
+  const Eigen::VectorXd d = b - a;
+  const double length2 = d.squaredNorm();
+  if (!(length2 > 0.0)) return std::nullopt;
+  const int points = setup.warm.points(), free = points - 6;
+  const double alpha = d.cwiseQuotient(setup.jerk).squaredNorm() / setup.jerk_norm;
+  const double beta = setup.path_weight * d.cwiseQuotient(setup.range).squaredNorm();
+  // s⁰: the warm start's control points on the line.
+  Eigen::VectorXd s0(points);
+  for (int p = 0; p < points; ++p) s0[p] = d.dot(setup.warm.control.col(p) - a) / length2;
+  // F(s) = α Σ_k (Σ_j D_j s_{k+j})² + β Σ_free (s_p − s⁰_p)²; ∇F = 0 over the free s.
+  Eigen::MatrixXd H = Eigen::MatrixXd::Identity(free, free) * beta;
+  Eigen::VectorXd g = beta * s0.segment(3, free);
+  for (int k = 0; k + 3 < points; ++k) {
+    double fixed = 0.0;  // the fixed points' share of this third difference
+    for (int j = 0; j < 4; ++j) {
+      if (!IsFree(k + j, points)) fixed += kDifference[3][j] * (k + j < 3 ? 0.0 : 1.0);
+    }
+    for (int j = 0; j < 4; ++j) {
+      if (!IsFree(k + j, points)) continue;
+      const int row = k + j - 3;
+      g[row] -= alpha * kDifference[3][j] * fixed;
+      for (int l = 0; l < 4; ++l) {
+        if (IsFree(k + l, points)) {
+          H(row, k + l - 3) += alpha * kDifference[3][j] * kDifference[3][l];
+        }
+      }
+    }
+  }
+  const Eigen::LDLT<Eigen::MatrixXd> ldlt(H);
+  if (ldlt.info() != Eigen::Success) return std::nullopt;
+  const Eigen::VectorXd s_free = ldlt.solve(g);
+  if (!s_free.allFinite() || s_free.minCoeff() < 0.0 || s_free.maxCoeff() > 1.0) {
+    return std::nullopt;
+  }
+  SplineTrajectory out = setup.warm;
+  for (int p = 0; p < points; ++p) {
+    const double sp = p < 3 ? 0.0 : p > points - 4 ? 1.0 : s_free[p - 3];
+    out.control.col(p) = p < 3 ? a : p > points - 4 ? b : Configuration(a + sp * d);
+  }
+  return out;
+}
+
 }  // namespace
 
 OptimizerResult OptimizeTrajectory(const PlanningProblem& problem,
@@ -694,6 +756,29 @@ OptimizerResult OptimizeTrajectory(const PlanningProblem& problem,
   const auto started = std::chrono::steady_clock::now();
   CheckArguments(problem, path, options);
   const Setup setup = MakeSetup(problem, path, options);
+
+  OptimizerResult result;
+  result.trajectory = setup.warm;
+  if (options.straight_lines && path.size() == 2) {
+    if (std::optional<SplineTrajectory> line = TimedOnTheLine(setup, path.front(), path.back())) {
+      SplineTrajectory t = Timed(*line, problem.limits());
+      if (WorstViolation(problem, setup, t, true).amount <= 0.0) {
+        result.success = true;
+        result.status = "timed_on_the_line";
+        // Never slower than the warm start (on the line too).
+        const SplineTrajectory warm = Timed(setup.warm, problem.limits());
+        if (warm.duration() < t.duration() &&
+            WorstViolation(problem, setup, warm, true).amount <= 0.0) {
+          t = warm;
+          result.message = "the warm start is faster than the smoothest timing on the line";
+        }
+        result.trajectory = std::move(t);
+        result.time =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+        return result;
+      }
+    }
+  }
 
   auto* nlp = new TrajectoryNlp(problem, setup);
   const Ipopt::SmartPtr<Ipopt::TNLP> owner = nlp;  // Ipopt's reference count owns it
@@ -711,8 +796,6 @@ OptimizerResult OptimizeTrajectory(const PlanningProblem& problem,
   o->SetNumericValue("acceptable_tol", 1e-3);
   o->SetIntegerValue("acceptable_iter", 3);
 
-  OptimizerResult result;
-  result.trajectory = setup.warm;
   // Initialize("") so that an ipopt.opt in the working directory cannot override the options.
   Ipopt::ApplicationReturnStatus status = app->Initialize("");
   if (status == Ipopt::Solve_Succeeded) {
@@ -733,7 +816,7 @@ OptimizerResult OptimizeTrajectory(const PlanningProblem& problem,
   for (int p = 0; p < t.points(); ++p) {
     t.control.col(p) = t.control.col(p).cwiseMax(l.lower).cwiseMin(l.upper);
   }
-  t.h = std::max(SpacingForLimits(t, l) * (1.0 + 1e-9), 1e-6);
+  t = Timed(std::move(t), l);
   const bool converged =
       status == Ipopt::Solve_Succeeded || status == Ipopt::Solved_To_Acceptable_Level;
   // Stopped by its iteration or time budget, Ipopt's last iterate is still a trajectory: when
@@ -751,8 +834,7 @@ OptimizerResult OptimizeTrajectory(const PlanningProblem& problem,
   // Never slower than the warm start when that meets the contract too (a solution that bends
   // hard around an obstacle must go slowly, and the spline through the path's corners may be
   // the better trajectory then), and the warm start rather than nothing when Ipopt fails.
-  SplineTrajectory warm = setup.warm;
-  warm.h = std::max(SpacingForLimits(warm, l) * (1.0 + 1e-9), 1e-6);
+  const SplineTrajectory warm = Timed(setup.warm, l);
   if ((!result.success || warm.duration() < t.duration()) &&
       WorstViolation(problem, setup, warm, true).amount <= 0.0) {
     result.message = result.success

@@ -29,6 +29,9 @@ struct OptimizerOptions {
   /// Ipopt's limited-memory (L-BFGS) Hessian instead of the exact Hessian of the objective
   /// (Gauss–Newton for the RCM rows): far slower on the jerk term (planning_optimizer_bench).
   bool limited_memory = false;
+  /// A straight path (two configurations) timed on its line without Ipopt: the same objective
+  /// restricted to the line, a linear least-squares problem (OptimizeTrajectory).
+  bool straight_lines = true;
 };
 
 /// The control points a path needs: a straight one (two waypoints) 16 — its shape is fixed, the
@@ -66,6 +69,13 @@ struct OptimizerResult {
 /// result slower than the warm start — the spline through the path, timed the same way — gives
 /// way to the warm start when that meets the constraints; so does a failed solve. Warm-started
 /// from `path` (SplineTrajectory::Through). Ipopt's output stays quiet unless `verbose`.
+///
+/// A straight path (two configurations, `straight_lines`) is timed on its line instead: its
+/// control points kept on the segment, the same objective over their positions along it is a
+/// quadratic whose normal equations give the optimum exactly; the curve then stays on the
+/// segment the planner checked (convex hull), so no constraint row is needed. Status
+/// "timed_on_the_line"; Ipopt solves it when a control point would leave the segment or a knot
+/// breaks the contract.
 /// @throws std::invalid_argument for a path of fewer than 2 configurations or of the wrong size,
 ///         fewer than 8 control points, or options out of range.
 [[nodiscard]] OptimizerResult OptimizeTrajectory(const PlanningProblem& problem,

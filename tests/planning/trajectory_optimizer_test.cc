@@ -87,6 +87,14 @@ double ConstantSpeedDuration(const PlanningProblem& problem, const std::vector<C
   return (points - 3) * h;
 }
 
+// The default optimization, a straight path timed on its line (`line`) or by Ipopt.
+OptimizerResult Optimized(const PlanningProblem& problem, const std::vector<Configuration>& path,
+                          bool line) {
+  OptimizerOptions options;
+  options.straight_lines = line;
+  return OptimizeTrajectory(problem, path, options);
+}
+
 TEST(TrajectoryOptimizer, NeverExceedsTheLimitsByTheSampledMotion) {
   const auto scene = test::MakeAnteriorScene();
   const PlanningProblem sampler = scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero());
@@ -94,46 +102,50 @@ TEST(TrajectoryOptimizer, NeverExceedsTheLimitsByTheSampledMotion) {
   const std::optional<std::vector<Configuration>> path = RandomPath(sampler, rng, 4 * kMm);
   ASSERT_TRUE(path);
   const PlanningProblem problem = scene->Problem(path->front(), Tip(sampler, path->back()));
-  const OptimizerResult r = OptimizeTrajectory(problem, *path);
-  ASSERT_TRUE(r.success) << r.status << ": " << r.message;
-
-  const DofLimits& l = problem.limits();
-  constexpr double kRate = 1000.0, dt = 1.0 / kRate;
-  const TrajectorySamples s = Sample(r.trajectory, kRate);
-  ASSERT_GT(s.size(), 10);
-  // The samples are exact positions of the curve, so a finite difference has no truncation
-  // error in the direction that matters: (q_{k+1} − q_k)/Δt is the mean velocity over the step,
-  // the second difference over Δt² a weighted mean of the acceleration (weight: the hat
-  // B-spline of unit mass), the third over Δt³ one of the jerk (the quadratic B-spline) — so
-  // each is bounded by the limit of the derivative it averages. What is left is rounding:
-  // each sample is good to a few ulps of |q|, and a difference of order o sums 2^o of them.
-  // Only the samples a full step apart count (the last one sits at T, closer than Δt).
-  int uniform = s.size();
-  if (uniform >= 2 && std::abs(s.t[uniform - 1] - s.t[uniform - 2] - dt) > 1e-12) --uniform;
-  const Eigen::MatrixXd q = s.q.leftCols(uniform);
-  for (int i = 0; i < problem.dofs(); ++i) {
-    const double ulps = 16.0 * std::numeric_limits<double>::epsilon() *
-                        std::max(1.0, q.row(i).cwiseAbs().maxCoeff());
-    double v = 0, a = 0, j = 0;
-    for (int k = 0; k + 1 < uniform; ++k) v = std::max(v, std::abs(q(i, k + 1) - q(i, k)) / dt);
-    for (int k = 0; k + 2 < uniform; ++k) {
-      a = std::max(a, std::abs(q(i, k + 2) - 2 * q(i, k + 1) + q(i, k)) / (dt * dt));
+  // Both ways of optimizing a straight path: timed on its line, and Ipopt's.
+  for (const bool line : {true, false}) {
+    SCOPED_TRACE(line ? "timed on the line" : "Ipopt");
+    const OptimizerResult r = Optimized(problem, *path, line);
+    ASSERT_TRUE(r.success) << r.status << ": " << r.message;
+    const DofLimits& l = problem.limits();
+    constexpr double kRate = 1000.0, dt = 1.0 / kRate;
+    const TrajectorySamples s = Sample(r.trajectory, kRate);
+    ASSERT_GT(s.size(), 10);
+    // The samples are exact positions of the curve, so a finite difference has no truncation
+    // error in the direction that matters: (q_{k+1} − q_k)/Δt is the mean velocity over the step,
+    // the second difference over Δt² a weighted mean of the acceleration (weight: the hat
+    // B-spline of unit mass), the third over Δt³ one of the jerk (the quadratic B-spline) — so
+    // each is bounded by the limit of the derivative it averages. What is left is rounding:
+    // each sample is good to a few ulps of |q|, and a difference of order o sums 2^o of them.
+    // Only the samples a full step apart count (the last one sits at T, closer than Δt).
+    int uniform = s.size();
+    if (uniform >= 2 && std::abs(s.t[uniform - 1] - s.t[uniform - 2] - dt) > 1e-12) --uniform;
+    const Eigen::MatrixXd q = s.q.leftCols(uniform);
+    for (int i = 0; i < problem.dofs(); ++i) {
+      const double ulps = 16.0 * std::numeric_limits<double>::epsilon() *
+                          std::max(1.0, q.row(i).cwiseAbs().maxCoeff());
+      double v = 0, a = 0, j = 0;
+      for (int k = 0; k + 1 < uniform; ++k) v = std::max(v, std::abs(q(i, k + 1) - q(i, k)) / dt);
+      for (int k = 0; k + 2 < uniform; ++k) {
+        a = std::max(a, std::abs(q(i, k + 2) - 2 * q(i, k + 1) + q(i, k)) / (dt * dt));
+      }
+      for (int k = 0; k + 3 < uniform; ++k) {
+        j = std::max(j, std::abs(q(i, k + 3) - 3 * q(i, k + 2) + 3 * q(i, k + 1) - q(i, k)) /
+                            (dt * dt * dt));
+      }
+      EXPECT_LE(v, l.velocity[i] * (1 + 1e-6) + 2 * ulps / dt) << i;
+      EXPECT_LE(a, l.acceleration[i] * (1 + 1e-6) + 4 * ulps / (dt * dt)) << i;
+      EXPECT_LE(j, l.jerk[i] * (1 + 1e-6) + 8 * ulps / (dt * dt * dt)) << i;
+      // The analytic samples too.
+      EXPECT_LE(s.v.row(i).cwiseAbs().maxCoeff(), l.velocity[i] * (1 + 1e-6)) << i;
+      EXPECT_LE(s.a.row(i).cwiseAbs().maxCoeff(), l.acceleration[i] * (1 + 1e-6)) << i;
+      // And the position limits at every sample.
+      EXPECT_GE(s.q.row(i).minCoeff(), l.lower[i]) << i;
+      EXPECT_LE(s.q.row(i).maxCoeff(), l.upper[i]) << i;
+      const std::string route = line ? "line_" : "ipopt_";
+      RecordProperty(route + "peak_velocity_ratio_" + std::to_string(i), v / l.velocity[i]);
+      RecordProperty(route + "peak_jerk_ratio_" + std::to_string(i), j / l.jerk[i]);
     }
-    for (int k = 0; k + 3 < uniform; ++k) {
-      j = std::max(
-          j, std::abs(q(i, k + 3) - 3 * q(i, k + 2) + 3 * q(i, k + 1) - q(i, k)) / (dt * dt * dt));
-    }
-    EXPECT_LE(v, l.velocity[i] * (1 + 1e-6) + 2 * ulps / dt) << i;
-    EXPECT_LE(a, l.acceleration[i] * (1 + 1e-6) + 4 * ulps / (dt * dt)) << i;
-    EXPECT_LE(j, l.jerk[i] * (1 + 1e-6) + 8 * ulps / (dt * dt * dt)) << i;
-    // The analytic samples too.
-    EXPECT_LE(s.v.row(i).cwiseAbs().maxCoeff(), l.velocity[i] * (1 + 1e-6)) << i;
-    EXPECT_LE(s.a.row(i).cwiseAbs().maxCoeff(), l.acceleration[i] * (1 + 1e-6)) << i;
-    // And the position limits at every sample.
-    EXPECT_GE(s.q.row(i).minCoeff(), l.lower[i]) << i;
-    EXPECT_LE(s.q.row(i).maxCoeff(), l.upper[i]) << i;
-    RecordProperty("peak_velocity_ratio_" + std::to_string(i), v / l.velocity[i]);
-    RecordProperty("peak_jerk_ratio_" + std::to_string(i), j / l.jerk[i]);
   }
 }
 
@@ -144,19 +156,22 @@ TEST(TrajectoryOptimizer, StartsAndEndsAtRestAtThePathsEnds) {
   const std::optional<std::vector<Configuration>> path = RandomPath(sampler, rng, 3 * kMm);
   ASSERT_TRUE(path);
   const PlanningProblem problem = scene->Problem(path->front(), Tip(sampler, path->back()));
-  const OptimizerResult r = OptimizeTrajectory(problem, *path);
-  ASSERT_TRUE(r.success) << r.status << ": " << r.message;
-  const TrajectorySamples s = Sample(r.trajectory);
-  const int last = s.size() - 1;
-  EXPECT_DOUBLE_EQ(s.t[last], r.trajectory.duration());
-  EXPECT_LT((s.q.col(0) - path->front()).norm(), 1e-12);
-  EXPECT_LT((s.q.col(last) - path->back()).norm(), 1e-12);
-  EXPECT_LT(s.v.col(0).norm(), 1e-12);
-  EXPECT_LT(s.a.col(0).norm(), 1e-12);
-  EXPECT_LT(s.v.col(last).norm(), 1e-12);
-  EXPECT_LT(s.a.col(last).norm(), 1e-12);
-  // And it reaches the goal the problem names.
-  EXPECT_TRUE(problem.SatisfiesGoal(s.q.col(last)));
+  for (const bool line : {true, false}) {
+    SCOPED_TRACE(line ? "timed on the line" : "Ipopt");
+    const OptimizerResult r = Optimized(problem, *path, line);
+    ASSERT_TRUE(r.success) << r.status << ": " << r.message;
+    const TrajectorySamples s = Sample(r.trajectory);
+    const int last = s.size() - 1;
+    EXPECT_DOUBLE_EQ(s.t[last], r.trajectory.duration());
+    EXPECT_LT((s.q.col(0) - path->front()).norm(), 1e-12);
+    EXPECT_LT((s.q.col(last) - path->back()).norm(), 1e-12);
+    EXPECT_LT(s.v.col(0).norm(), 1e-12);
+    EXPECT_LT(s.a.col(0).norm(), 1e-12);
+    EXPECT_LT(s.v.col(last).norm(), 1e-12);
+    EXPECT_LT(s.a.col(last).norm(), 1e-12);
+    // And it reaches the goal the problem names.
+    EXPECT_TRUE(problem.SatisfiesGoal(s.q.col(last)));
+  }
 }
 
 TEST(TrajectoryOptimizer, KeepsTheRcmWithTheStageWhenTheToolLinesMissTheIncision) {
@@ -258,14 +273,21 @@ TEST(TrajectoryOptimizer, KeepsEveryMarginAtEverySampleNearPosts) {
     // Paths that pass a post closely: the optimizer must not cut the corner.
     if (!near_post || least > 150 * kUm) continue;
     const PlanningProblem problem = scene->Problem(path->front(), Tip(sampler, path->back()));
-    const OptimizerResult r = OptimizeTrajectory(problem, *path);
-    ASSERT_TRUE(r.success) << r.status << ": " << r.message;
-    const TrajectorySamples s = Sample(r.trajectory);
-    double worst = std::numeric_limits<double>::infinity();
-    for (int k = 0; k < s.size(); ++k) worst = std::min(worst, problem.MarginDistance(s.q.col(k)));
-    EXPECT_GE(worst, 0.0) << "margin broken by " << -worst / kUm << " µm";
     RecordProperty("path_least_margin_distance_um_" + std::to_string(checked), least / kUm);
-    RecordProperty("trajectory_least_margin_distance_um_" + std::to_string(checked), worst / kUm);
+    for (const bool line : {true, false}) {
+      const OptimizerResult r = Optimized(problem, *path, line);
+      ASSERT_TRUE(r.success) << r.status << ": " << r.message;
+      const TrajectorySamples s = Sample(r.trajectory);
+      double worst = std::numeric_limits<double>::infinity();
+      for (int k = 0; k < s.size(); ++k) {
+        worst = std::min(worst, problem.MarginDistance(s.q.col(k)));
+      }
+      EXPECT_GE(worst, 0.0) << (line ? "on the line" : "Ipopt") << ": margin broken by "
+                            << -worst / kUm << " µm";
+      RecordProperty(std::string(line ? "line" : "ipopt") + "_least_margin_distance_um_" +
+                         std::to_string(checked),
+                     worst / kUm);
+    }
     ++checked;
   }
   EXPECT_GE(checked, 1) << "no path passing close to a post found";
@@ -310,6 +332,63 @@ TEST(TrajectoryOptimizer, SucceedsOnSeededRandomMovesAndBeatsTheConstantSpeedSpl
   EXPECT_GE(faster, 18);  // ≥ 90 % at least 5 % faster
   RecordProperty("solved_of_20", solved);
   if (solved > 0) RecordProperty("mean_duration_over_constant_speed", ratio_sum / solved);
+}
+
+// A straight path keeps its line: the curve stays on the segment, moves along it one way only,
+// and is timed close to the fastest any motion along that line can be (the time-optimal
+// rest-to-rest profile of the line parameter under every DOF's limits) and no slower than
+// Ipopt's solution of the same path, which may leave the line.
+TEST(TrajectoryOptimizer, TimesAStraightPathOnItsLine) {
+  const auto scene = test::MakeAnteriorScene();
+  const PlanningProblem sampler = scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero());
+  std::mt19937_64 rng(16);
+  int checked = 0;
+  double worst_over_optimal = 0.0, worst_over_ipopt = 0.0;
+  for (int attempt = 0; attempt < 100 && checked < 10; ++attempt) {
+    const std::optional<std::vector<Configuration>> path = RandomPath(sampler, rng, 1 * kMm, 5);
+    if (!path || path->size() != 2) continue;
+    const PlanningProblem problem = scene->Problem(path->front(), Tip(sampler, path->back()));
+    const OptimizerResult r = OptimizeTrajectory(problem, *path);
+    ASSERT_TRUE(r.success) << r.status << ": " << r.message;
+    EXPECT_EQ(r.status, "timed_on_the_line");
+    const Configuration a = path->front(), d = path->back() - a;
+    const TrajectorySamples s = Sample(r.trajectory);
+    double previous = 0.0;
+    for (int k = 0; k < s.size(); ++k) {
+      const double sigma = d.dot(s.q.col(k) - a) / d.squaredNorm();
+      EXPECT_LT((s.q.col(k) - a - sigma * d).norm(), 1e-12 * d.norm()) << k;
+      EXPECT_GE(sigma, -1e-12);
+      EXPECT_LE(sigma, 1.0 + 1e-12);
+      EXPECT_GE(sigma, previous - 1e-12) << k;
+      previous = sigma;
+    }
+    // The line parameter σ ∈ [0, 1] moves DOF i by σ d_i: its limits are each DOF's over |d_i|.
+    const DofLimits& l = problem.limits();
+    double v = std::numeric_limits<double>::infinity(), acc = v, jerk = v;
+    for (int i = 0; i < problem.dofs(); ++i) {
+      if (d[i] == 0.0) continue;
+      v = std::min(v, l.velocity[i] / std::abs(d[i]));
+      acc = std::min(acc, l.acceleration[i] / std::abs(d[i]));
+      jerk = std::min(jerk, l.jerk[i] / std::abs(d[i]));
+    }
+    const double optimal = MinimumTime(1.0, v, acc, jerk);
+    EXPECT_GE(r.trajectory.duration(), optimal * (1 - 1e-9));
+    worst_over_optimal = std::max(worst_over_optimal, r.trajectory.duration() / optimal);
+    const OptimizerResult n = Optimized(problem, *path, false);
+    ASSERT_TRUE(n.success) << n.status << ": " << n.message;
+    worst_over_ipopt =
+        std::max(worst_over_ipopt, r.trajectory.duration() / n.trajectory.duration());
+    ++checked;
+  }
+  EXPECT_EQ(checked, 10);
+  // The smoothest timing of 16 control points, not the time-optimal one: the bang-bang profile
+  // it is measured against has jerk switching at full limit, which a spline that minimizes jerk
+  // does not attempt (about a third slower on these moves).
+  EXPECT_LT(worst_over_optimal, 1.5);
+  // Ipopt may bend off the line and so time the path a little differently; it is not faster.
+  EXPECT_LT(worst_over_ipopt, 1.0 + 1e-3);
+  RecordProperty("worst_duration_over_time_optimal", worst_over_optimal);
+  RecordProperty("worst_duration_over_ipopt", worst_over_ipopt);
 }
 
 TEST(TrajectoryOptimizer, APathThroughAPostFailsNamingTheClearance) {
