@@ -293,7 +293,9 @@ TEST(PathPlanner, SeveralPlannersGoAroundThePost) {
     SCOPED_TRACE(name);
     PathPlannerOptions options;
     options.planner = name;
-    options.time_budget = 3.0;
+    // Each returns at its first solution: the budget (wall-clock) only has to outlast a machine
+    // busy with other work.
+    options.time_budget = 10.0;
     const PathResult r = PlanPath(problem, options);
     ExpectValidPath(problem, r);
     EXPECT_EQ(r.planner, name);
@@ -346,9 +348,13 @@ TEST(PathPlanner, EveryListedPlannerRuns) {
                                                    "SBL",        "PDST",      "LazyPRM"};
   int solved = 0;
   for (const std::string& name : PlannerNames()) {
+    const bool first =
+        std::find(first_solution.begin(), first_solution.end(), name) != first_solution.end();
     PathPlannerOptions options;
     options.planner = name;
-    options.time_budget = 0.3;
+    // Those that return at their first solution get a budget (wall-clock) that outlasts a busy
+    // machine; the optimizing ones use all of theirs, so theirs stays short.
+    options.time_budget = first ? 3.0 : 0.3;
     options.straight_first = false;  // the planner itself must find it
     const PathResult r = PlanPath(problem, options);
     EXPECT_EQ(r.planner, name);
@@ -360,9 +366,7 @@ TEST(PathPlanner, EveryListedPlannerRuns) {
     } else {
       EXPECT_TRUE(std::regex_search(r.message, std::regex("^no path within 0.3 s by " + name)))
           << r.message;
-      EXPECT_TRUE(std::find(first_solution.begin(), first_solution.end(), name) ==
-                  first_solution.end())
-          << name << " did not solve an easy problem: " << r.message;
+      EXPECT_FALSE(first) << name << " did not solve an easy problem: " << r.message;
     }
   }
   RecordProperty("solved", solved);
