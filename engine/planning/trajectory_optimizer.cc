@@ -695,6 +695,17 @@ namespace {
   return s;
 }
 
+// The warm start at its least spacing when it meets the safety contract and is faster than
+// `than` (or whenever it meets it, for a null `than`); else nullopt.
+[[nodiscard]] std::optional<SplineTrajectory> FasterWarmStart(const PlanningProblem& problem,
+                                                              const Setup& setup,
+                                                              const SplineTrajectory* than) {
+  SplineTrajectory warm = Timed(setup.warm, problem.limits());
+  if (than != nullptr && warm.duration() >= than->duration()) return std::nullopt;
+  if (WorstViolation(problem, setup, warm, true).amount > 0.0) return std::nullopt;
+  return warm;
+}
+
 // A straight path's motion on its line a → b: the control points c_p = a + s_p (b − a), the
 // objective the NLP's restricted to the line — with d = b − a, the jerk term α Σ (Δ³s)², α =
 // Σ_i (d_i / j_i)² / (the warm start's jerk term), and the deviation term w β Σ (s − s⁰)², β =
@@ -766,10 +777,8 @@ OptimizerResult OptimizeTrajectory(const PlanningProblem& problem,
         result.success = true;
         result.status = "timed_on_the_line";
         // Never slower than the warm start (on the line too).
-        const SplineTrajectory warm = Timed(setup.warm, problem.limits());
-        if (warm.duration() < t.duration() &&
-            WorstViolation(problem, setup, warm, true).amount <= 0.0) {
-          t = warm;
+        if (std::optional<SplineTrajectory> warm = FasterWarmStart(problem, setup, &t)) {
+          t = std::move(*warm);
           result.message = "the warm start is faster than the smoothest timing on the line";
         }
         result.trajectory = std::move(t);
@@ -834,9 +843,8 @@ OptimizerResult OptimizeTrajectory(const PlanningProblem& problem,
   // Never slower than the warm start when that meets the contract too (a solution that bends
   // hard around an obstacle must go slowly, and the spline through the path's corners may be
   // the better trajectory then), and the warm start rather than nothing when Ipopt fails.
-  const SplineTrajectory warm = Timed(setup.warm, l);
-  if ((!result.success || warm.duration() < t.duration()) &&
-      WorstViolation(problem, setup, warm, true).amount <= 0.0) {
+  if (std::optional<SplineTrajectory> warm =
+          FasterWarmStart(problem, setup, result.success ? &t : nullptr)) {
     result.message = result.success
                          ? "the warm start is faster than Ipopt's solution and meets every "
                            "constraint"
@@ -844,7 +852,7 @@ OptimizerResult OptimizeTrajectory(const PlanningProblem& problem,
                                " — the warm start (the spline through the path) meets every "
                                "constraint and is used";
     result.success = true;
-    t = warm;
+    t = std::move(*warm);
   } else if (!result.success && converged) {
     result.message = "the solution breaks a constraint: " + contract.what;
   } else if (!result.success) {

@@ -12,6 +12,11 @@ namespace {
 constexpr double kMm = 1e-3;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr float kNaNf = std::numeric_limits<float>::quiet_NaN();
+// The posterior scene's globe: the ILM a sphere of radius kR, the window's top (z = 0) the plane
+// of the pars plana ring of radius kRing, so its centre lies √(kR² − kRing²) below that plane.
+constexpr double kR = 11.0 * kMm, kRing = 10.0 * kMm;
+double GlobeCentreDepth() { return std::sqrt(kR * kR - kRing * kRing); }
+
 // The retina's thickness in the posterior scene.
 constexpr double kRetinaThickness = 0.25 * kMm;
 
@@ -26,6 +31,22 @@ bool InPost(const std::vector<Post>& posts, double x, double y) {
     if (std::hypot(x - p.x, y - p.y) <= p.radius) return true;
   }
   return false;
+}
+
+// The model's options for a scene: no occupancy tree (the planner needs distances only) and
+// the scene's margins for every label either scene has.
+AnatomyOptions SceneAnatomy(const SceneOptions& options) {
+  AnatomyOptions anatomy;
+  anatomy.build_octree = false;
+  const auto set = [&](Tissue t, double margin) { anatomy.margins[static_cast<int>(t)] = margin; };
+  set(Tissue::kCornea, options.cornea_margin);
+  set(Tissue::kIris, options.iris_margin);
+  set(Tissue::kCapsule, options.capsule_margin);
+  set(Tissue::kLens, options.capsule_margin);
+  set(Tissue::kRetina, options.retina_margin);
+  set(Tissue::kChoroid, options.retina_margin);
+  set(Tissue::kUnknown, options.unknown_margin);
+  return anatomy;
 }
 
 // The arm docked with its RCM on the scene's incision and the tool at rest along u0 (z_B along
@@ -147,14 +168,7 @@ std::unique_ptr<PlanningScene> MakeAnteriorScene(const SceneOptions& options) {
     }
   }
   scan.surfaces = {ca, cp, ia, ip, la};
-  AnatomyOptions anatomy;
-  anatomy.build_octree = false;
-  anatomy.margins[static_cast<int>(Tissue::kCornea)] = options.cornea_margin;
-  anatomy.margins[static_cast<int>(Tissue::kIris)] = options.iris_margin;
-  anatomy.margins[static_cast<int>(Tissue::kCapsule)] = options.capsule_margin;
-  anatomy.margins[static_cast<int>(Tissue::kLens)] = options.capsule_margin;
-  anatomy.margins[static_cast<int>(Tissue::kUnknown)] = options.unknown_margin;
-  scene->model = std::make_unique<AnatomyModel>(scan, EyeKind::kAnterior, anatomy);
+  scene->model = std::make_unique<AnatomyModel>(scan, EyeKind::kAnterior, SceneAnatomy(options));
 
   // The port: the incision's wound through the cornea's thickness.
   AddShaftAndPort(scene.get(), 0.8 * kMm);
@@ -167,8 +181,7 @@ std::unique_ptr<PlanningScene> MakePosteriorScene(const SceneOptions& options) {
   // The globe: the ILM a sphere of radius 11 mm about (0, 0, z_c), the window's top (z = 0) the
   // plane of the pars plana ring of radius 10 mm, so z_c = √(11² − 10²) mm. Within the ring the
   // scan sees the vitreous down to the retina; beyond it (the wall) is unknown.
-  constexpr double kR = 11.0 * kMm, kRing = 10.0 * kMm;
-  const double zc = std::sqrt(kR * kR - kRing * kRing);
+  const double zc = GlobeCentreDepth();
   // The incision mid-wall at the ring, the tool at rest toward the posterior pole.
   scene->p_M_incision = Eigen::Vector3d(-kRing - 0.2 * kMm, 0.0, -0.2 * kMm);
   Dock(scene.get(), (Eigen::Vector3d(0.0, 0.0, zc + kR) - scene->p_M_incision).normalized());
@@ -193,20 +206,14 @@ std::unique_ptr<PlanningScene> MakePosteriorScene(const SceneOptions& options) {
     }
   }
   scan.surfaces = {ilm, rpe};
-  AnatomyOptions anatomy;
-  anatomy.build_octree = false;
-  anatomy.margins[static_cast<int>(Tissue::kRetina)] = options.retina_margin;
-  anatomy.margins[static_cast<int>(Tissue::kChoroid)] = options.retina_margin;
-  anatomy.margins[static_cast<int>(Tissue::kUnknown)] = options.unknown_margin;
-  scene->model = std::make_unique<AnatomyModel>(scan, EyeKind::kPosterior, anatomy);
+  scene->model = std::make_unique<AnatomyModel>(scan, EyeKind::kPosterior, SceneAnatomy(options));
   // The port: the wound through the sclera's thickness at the pars plana.
   AddShaftAndPort(scene.get(), 0.8 * kMm);
   return scene;
 }
 
 double PlanningScene::PosteriorIlm(double x, double y) {
-  constexpr double kR = 11.0 * kMm, kRing = 10.0 * kMm;
-  const double zc = std::sqrt(kR * kR - kRing * kRing);
+  const double zc = GlobeCentreDepth();
   return zc + std::sqrt(std::max(kR * kR - x * x - y * y, 0.0));
 }
 
