@@ -4,6 +4,7 @@ sclera_test(anatomy_tests
     anatomy/anatomy_eye_test.cc
     anatomy/anatomy_model_test.cc
     anatomy/collision_test.cc
+    anatomy/height_slab_test.cc
     anatomy/optical_correction_test.cc
     anatomy/surface_field_test.cc
   LIBS sclera::geometry)

@@ -71,10 +71,10 @@ struct KnotValues {
 // The margin distance at x with its gradient: PlanningProblem::MarginDistance's, except where the
 // least point lies inside a straight part parallel to the tool axis (the shaft, away from its
 // ends and from the port's edge). There the minimum is over a line that slides along itself under
-// any axial motion, so its derivative along the axis is zero (envelope theorem); the distance
-// field's piecewise-trilinear gradient keeps an axial component there (up to 0.65 seen beside the
-// pupil's edge), which tells Ipopt that inserting or withdrawing the tool changes a clearance it
-// does not change.
+// any axial motion, so its derivative along the axis is zero (envelope theorem); the gradient at
+// the least point the search settles on can keep an axial component there (up to 0.65 was seen
+// beside the pupil's edge), which tells Ipopt that inserting or withdrawing the tool changes a
+// clearance it does not change.
 double MarginWithGradient(const PlanningProblem& problem, const Configuration& x, Tissue* label,
                           Eigen::VectorXd* gradient) {
   const ToolCollisionChecker& checker = problem.checker();

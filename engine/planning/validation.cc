@@ -47,7 +47,9 @@ ValidationResult ValidateTrajectory(const PlanningProblem& problem,
     r.violations.push_back({t, kind, what, value, limit});
   };
   constexpr double kRel = 1e-9;
-  constexpr double kLipschitz = 1.7320508075688772;  // the distance field's, along any line
+  // The margin distance is 1-Lipschitz; bounds step by √3, room for the tolerance within which a
+  // validity query may overstate it (as ToolCollisionChecker's searches do).
+  constexpr double kLipschitz = 1.7320508075688772;
   const ToolCollisionChecker& checker = problem.checker();
   // Per sample: a certified lower bound of the margin distance (≥ 0 once the sample is known to
   // keep every margin) and the anchor sample whose bound it came from.

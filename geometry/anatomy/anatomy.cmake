@@ -6,6 +6,7 @@ find_package(fcl 0.7 REQUIRED)
 target_sources(sclera_geometry PRIVATE
   ${CMAKE_CURRENT_LIST_DIR}/anatomy_model.cc
   ${CMAKE_CURRENT_LIST_DIR}/collision.cc
+  ${CMAKE_CURRENT_LIST_DIR}/height_slab.cc
   ${CMAKE_CURRENT_LIST_DIR}/optical_correction.cc
   ${CMAKE_CURRENT_LIST_DIR}/surface_field.cc
   ${CMAKE_CURRENT_LIST_DIR}/tissue.cc

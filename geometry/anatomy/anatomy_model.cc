@@ -1,5 +1,7 @@
 #include "geometry/anatomy/anatomy_model.h"
 
+#include "geometry/anatomy/height_slab.h"
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -49,8 +51,7 @@ struct AnatomyModel::Piece {
   bool outside = false;                    // the region beyond what the scan observed laterally
   std::vector<float> raw_top, raw_bottom;  // per node; NaN: piece absent there
   std::vector<bool> present;
-  LateralField top, bottom;  // absent nodes filled from the nearest present ones
-  LateralField lateral;      // signed distance to the region (present, or observed for `outside`)
+  HeightSlab solid;  // the piece as a solid (absent nodes' depths filled from the present ones)
   // Bounding box in A of the piece where present (for quick lower bounds).
   Eigen::Vector3d box_min = Eigen::Vector3d::Constant(-kInf);
   Eigen::Vector3d box_max = Eigen::Vector3d::Constant(kInf);
@@ -279,7 +280,12 @@ void AnatomyModel::BuildPieces() {
       }
     }
   }
-  const double node_half = 0.5 * std::max(grid.dx, grid.dy);
+  // Exact within the largest margin and a millimetre more (what a report's least clearances
+  // show): beyond that, a distance that stops within its tolerance short of the nearest point
+  // changes no decision.
+  HeightSlab::Options slab_options;
+  slab_options.exact_within =
+      *std::max_element(options_.margins.begin(), options_.margins.end()) + 1e-3;
   for (std::size_t k = 0; k < n_pieces; ++k) {
     Piece piece;
     piece.label = specs[k].label;
@@ -287,29 +293,15 @@ void AnatomyModel::BuildPieces() {
     piece.has_bottom = specs[k].bottom;
     piece.present.assign(n_nodes, false);
     bool any = false;
-    double zmin = kInf, zmax = -kInf, xmin = kInf, xmax = -kInf, ymin = kInf, ymax = -kInf;
     for (std::int64_t n = 0; n < n_nodes; ++n) {
-      if (std::isnan(tops[k][n])) continue;
-      piece.present[n] = true;
-      any = true;
-      zmin = std::min(zmin, static_cast<double>(tops[k][n]));
-      zmax = std::max(zmax, static_cast<double>(bottoms[k][n]));
-      const double x = grid.X(n % grid.nx), y = grid.Y(n / grid.nx);
-      xmin = std::min(xmin, x);
-      xmax = std::max(xmax, x);
-      ymin = std::min(ymin, y);
-      ymax = std::max(ymax, y);
+      piece.present[n] = !std::isnan(tops[k][n]);
+      any = any || piece.present[n];
     }
     if (!any) continue;
-    piece.box_min = Eigen::Vector3d(xmin - node_half, ymin - node_half, zmin);
-    piece.box_max = Eigen::Vector3d(xmax + node_half, ymax + node_half, zmax);
-    std::vector<float> filled_top = tops[k], filled_bottom = bottoms[k];
-    for (std::int64_t n = 0; n < n_nodes; ++n) {
-      if (!piece.present[n]) filled_top[n] = filled_bottom[n] = kNaNf;
-    }
-    if (piece.has_top) piece.top = LateralField(grid, FillAbsent(grid, filled_top));
-    if (piece.has_bottom) piece.bottom = LateralField(grid, FillAbsent(grid, filled_bottom));
-    piece.lateral = LateralField(grid, SignedRegionDistance(grid, piece.present));
+    piece.solid = HeightSlab(grid, piece.present, piece.has_top ? tops[k] : std::vector<float>{},
+                             piece.has_bottom ? bottoms[k] : std::vector<float>{}, slab_options);
+    piece.box_min = piece.solid.box_min();
+    piece.box_max = piece.solid.box_max();
     piece.raw_top = std::move(tops[k]);
     piece.raw_bottom = std::move(bottoms[k]);
     pieces_.push_back(std::move(piece));
@@ -326,7 +318,9 @@ void AnatomyModel::BuildPieces() {
       any_observed = any_observed || observed[n];
     }
     if (!any_observed) throw std::invalid_argument("anatomy model: the scan observed nothing");
-    outside.lateral = LateralField(grid, SignedRegionDistance(grid, observed));
+    HeightSlab::Options beyond = slab_options;
+    beyond.beyond_present = true;
+    outside.solid = HeightSlab(grid, outside.present, {}, {}, beyond);
     pieces_.push_back(std::move(outside));
   }
   for (std::size_t k = 0; k < pieces_.size(); ++k) {
@@ -347,47 +341,6 @@ void AnatomyModel::Repose(const RigidTransform& X_MnewM) {
   X_AM_ = (X_M_scan_ * scan_.X_MA).inverse();
 }
 
-double AnatomyModel::PieceDistance(const Piece& piece, const Eigen::Vector3d& p_A,
-                                   Eigen::Vector3d* gradient_A) const {
-  const LateralGrid& grid = scan_.grid;
-  // Lateral term: the region's signed distance, continued beyond the grid by the distance to it.
-  const double x_last = grid.X(grid.nx - 1), y_last = grid.Y(grid.ny - 1);
-  const double xc = std::clamp(p_A.x(), grid.x0, x_last);
-  const double yc = std::clamp(p_A.y(), grid.y0, y_last);
-  const Eigen::Vector2d off(p_A.x() - xc, p_A.y() - yc);
-  const double off_norm = off.norm();
-  Eigen::Vector2d g_lat;
-  double lateral = piece.lateral.Sample(xc, yc, &g_lat) + off_norm;
-  if (off_norm > 0.0) g_lat += off / off_norm;
-  if (piece.outside) {
-    lateral = -lateral;
-    g_lat = -g_lat;
-  }
-  double best = lateral;
-  Eigen::Vector3d best_g(g_lat.x(), g_lat.y(), 0.0);
-  if (piece.has_top) {
-    Eigen::Vector3d g;
-    const double d = SignedDistanceToSurface(piece.top, p_A, &g);
-    if (d > best) {
-      best = d;
-      best_g = g;
-    }
-  }
-  if (piece.has_bottom) {
-    Eigen::Vector3d g;
-    const double d = -SignedDistanceToSurface(piece.bottom, p_A, &g);
-    if (d > best) {
-      best = d;
-      best_g = -g;
-    }
-  }
-  if (gradient_A != nullptr) {
-    const double norm = best_g.norm();
-    *gradient_A = norm > 0.0 ? Eigen::Vector3d(best_g / norm) : best_g;
-  }
-  return best;
-}
-
 namespace {
 // Distance from p to an axis-aligned box (0 inside): a lower bound of the distance to anything
 // inside it.
@@ -397,7 +350,8 @@ double BoxDistance(const Eigen::Vector3d& p, const Eigen::Vector3d& lo, const Ei
 }
 }  // namespace
 
-LabelDistance AnatomyModel::SignedDistance(Tissue label, const Eigen::Vector3d& p_M) const {
+LabelDistance AnatomyModel::SignedDistance(Tissue label, const Eigen::Vector3d& p_M,
+                                           double exact_within) const {
   const Eigen::Vector3d p_A = X_AM_ * p_M;
   LabelDistance out;
   out.distance = kInf;
@@ -405,7 +359,10 @@ LabelDistance AnatomyModel::SignedDistance(Tissue label, const Eigen::Vector3d& 
     const Piece& piece = pieces_[k];
     if (!piece.outside && BoxDistance(p_A, piece.box_min, piece.box_max) >= out.distance) continue;
     Eigen::Vector3d g;
-    const double d = PieceDistance(piece, p_A, &g);
+    const double d = piece.solid.SignedDistance(
+        p_A, &g,
+        exact_within < 0.0 ? piece.solid.options().exact_within
+                           : std::min(exact_within, piece.solid.options().exact_within));
     if (d < out.distance) {
       out.distance = d;
       out.gradient_M = g;
@@ -433,7 +390,13 @@ double AnatomyModel::MarginDistance(const Eigen::Vector3d& p_M, TissueSet labels
     const double margin = options_.margins[static_cast<int>(piece.label)];
     if (!piece.outside && BoxDistance(p_A, piece.box_min, piece.box_max) - margin >= best) continue;
     Eigen::Vector3d g;
-    const double d = PieceDistance(piece, p_A, gradient_M != nullptr ? &g : nullptr) - margin;
+    // Exact near the margin; farther out (where only the value is asked for) it may stop within
+    // a tenth of the excess, which the searches' √3 Lipschitz steps absorb. With the gradient
+    // (for an optimizer, which needs the value smooth: a search stopped within its tolerance is
+    // not) exact within the slab's own reach, a millimetre past the largest margin.
+    const double d = gradient_M != nullptr
+                         ? piece.solid.SignedDistance(p_A, &g) - margin
+                         : piece.solid.SignedDistance(p_A, nullptr, margin) - margin;
     if (d < best) {
       best = d;
       best_label = piece.label;
@@ -460,8 +423,8 @@ Tissue AnatomyModel::LabelAt(const Eigen::Vector3d& p_M) const {
   int best_priority = -1;
   for (const Piece& piece : pieces_) {
     if (piece.outside || !piece.present[n]) continue;
-    const double top = piece.has_top ? piece.top.Sample(p_A.x(), p_A.y()) : -kInf;
-    const double bottom = piece.has_bottom ? piece.bottom.Sample(p_A.x(), p_A.y()) : kInf;
+    const double top = piece.solid.Top(p_A.x(), p_A.y());
+    const double bottom = piece.solid.Bottom(p_A.x(), p_A.y());
     if (p_A.z() >= top && p_A.z() < bottom && VoxelPriority(piece.label) > best_priority) {
       best = piece.label;
       best_priority = VoxelPriority(piece.label);

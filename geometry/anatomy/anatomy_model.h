@@ -67,11 +67,11 @@ struct LabelDistance {
 /// anterior: air, cornea, aqueous, iris, capsule, lens, capsule, vitreous; posterior: vitreous,
 /// retina, choroid — and the part of the column the scan did not see (under a shadow, below a
 /// hidden surface, beyond the depth range, outside the field of view; above a posterior scan's
-/// window) is `kUnknown`. Each piece of a label is the set between two height fields over a
-/// lateral region, so its signed distance is the largest of the signed distances to its top
-/// surface, its bottom surface and its lateral boundary (exact inside, a lower bound outside,
-/// and so never optimistic); a label's distance is the smallest over its pieces. Distances to
-/// the surfaces are exact distances to the bilinear height fields (SignedDistanceToSurface).
+/// window) is `kUnknown`. Each piece of a label is a solid between two height fields over a
+/// region of the grid's nodes (HeightSlab), and its signed distance is the distance to the
+/// solid's boundary (its faces over the region and its side walls where the region ends): a true
+/// distance, 1-Lipschitz, beside steep walls and across islands alike. A label's distance is the
+/// smallest over its pieces.
 ///
 /// The model can be re-posed rigidly (the eye moved) without rebuilding: every query takes
 /// points in the current M.
@@ -100,8 +100,12 @@ class AnatomyModel {
   /// The label at a point (the column's pieces at its exact position).
   [[nodiscard]] Tissue LabelAt(const Eigen::Vector3d& p_M) const;
 
-  /// Signed distance from p_M to `label` with its gradient. No allocation.
-  [[nodiscard]] LabelDistance SignedDistance(Tissue label, const Eigen::Vector3d& p_M) const;
+  /// Signed distance from p_M to `label` with its gradient. Exact to HeightSlab's absolute
+  /// tolerance within the largest margin and a millimetre more of the label, or within
+  /// `exact_within` when that is given and nearer; beyond, it may overstate by a tenth of the
+  /// excess. No allocation.
+  [[nodiscard]] LabelDistance SignedDistance(Tissue label, const Eigen::Vector3d& p_M,
+                                             double exact_within = -1.0) const;
   /// All labels at once (indexed by Tissue). No allocation.
   void SignedDistances(const Eigen::Vector3d& p_M,
                        std::array<LabelDistance, kNumTissues>* out) const;
@@ -126,8 +130,6 @@ class AnatomyModel {
  private:
   void BuildPieces();
   void BuildOctree();
-  [[nodiscard]] double PieceDistance(const Piece& piece, const Eigen::Vector3d& p_A,
-                                     Eigen::Vector3d* gradient_A) const;
 
   GeometricScan scan_;
   EyeKind kind_;

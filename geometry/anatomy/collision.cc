@@ -14,7 +14,10 @@ namespace sclera {
 
 namespace {
 
-// Lipschitz constant of the trilinear distance field along any line (see Coarse): √3.
+// The step bound of every search along a line (see Coarse): √3. The model's distances are true
+// distances (1-Lipschitz), but one asked only to decide validity may overstate by a tenth of its
+// excess over the margin (HeightSlab's tolerance); from a value v, steps of v / √3 still land
+// where the true value is at least v (1/1.1 − 1/√3) > 0.
 constexpr double kLipschitz = 1.7320508075688772;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
@@ -123,7 +126,9 @@ double ToolCollisionChecker::Value(const SegmentSearch& s, double arc, TissueSet
                                    Eigen::Vector3d* gradient) const {
   const Eigen::Vector3d p = s.a + arc * s.dir;
   if (with_margin) return model_.MarginDistance(p, labels, label, gradient) - s.radius;
-  const LabelDistance d = model_.SignedDistance(s.only, p);
+  // Exact where it may be the least so far; above it, within a tenth of the excess.
+  const LabelDistance d = model_.SignedDistance(
+      s.only, p, std::isfinite(s.value) ? std::max(s.value + s.radius, 0.0) : -1.0);
   if (label != nullptr) *label = s.only;
   if (gradient != nullptr) *gradient = d.gradient_M;
   return d.distance - s.radius;
@@ -178,15 +183,14 @@ ToolCollisionChecker::SegmentSearch ToolCollisionChecker::Coarse(const Eigen::Ve
       if (labels.contains(x)) s.only = x;
     }
   }
-  // The distance field is the trilinear interpolant of Euclidean distances at the grid's
-  // nodes: each of its partial derivatives is a blend of node differences over a cell, at most 1
-  // in size, so along the segment it is L-Lipschitz with L = √3 (not 1: across a cell's
-  // diagonal it can fall faster than the point moves). From a sample of value v nothing within
-  // arc length h is below v − L h. For validity (a finite `stop`) that is sphere tracing: steps
-  // of (v − stop) / L. For the minimum, steps of (v − best) / L + max(|v| / 4, 1 µm): long where
-  // the value is far above the best so far, short near it. The certified lower bound comes from
-  // consecutive samples: between arcs a0 < a1 with values v0, v1, an L-Lipschitz function stays
-  // above (v0 + v1 − L (a1 − a0)) / 2.
+  // The margin distance along the segment is 1-Lipschitz, found within a tolerance; steps are
+  // bounded with L = √3 (kLipschitz: room for the tolerance). From a sample of value v nothing
+  // within arc length h is below v − L h (for a value overstated within the tolerance, nothing
+  // there is below zero when that is positive). For validity (a finite `stop`) that is sphere
+  // tracing: steps of (v − stop) / L. For the minimum, steps of (v − best) / L + max(|v| / 4, 1
+  // µm): long where the value is far above the best so far, short near it. The certified lower
+  // bound comes from consecutive samples: between arcs a0 < a1 with values v0, v1, an L-Lipschitz
+  // function stays above (v0 + v1 − L (a1 − a0)) / 2.
   constexpr double kMinStep = 0.25e-6, kMinSample = 1e-6;
   const bool validity = stop > -kInf;
   double arc = 0.0, previous_arc = 0.0, previous = kInf;

@@ -103,8 +103,8 @@ class ToolCollisionChecker {
   [[nodiscard]] bool InCollision(const RigidTransform& X_MT, Tissue* label = nullptr) const;
 
   /// The largest displacement of any point of the tool's capsules from pose A to pose B [m]. A
-  /// margin distance changes by at most L times that (L = √3, the distance field's Lipschitz
-  /// constant along a line).
+  /// margin distance changes by at most that; the searches allow L = √3 times it (room for the
+  /// distances' tolerance, see HeightSlab).
   [[nodiscard]] double MaxDisplacement(const RigidTransform& A, const RigidTransform& B) const;
   /// Continuous check of the joint-space motion q(s) = q0 + s·(q1 − q0), s ∈ [0, 1], at a fixed
   /// stage reading: conservative advancement — from each checked pose the next is at most as

@@ -1,6 +1,7 @@
 #include "geometry/anatomy/surface_field.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -147,100 +148,6 @@ std::vector<float> FillAbsent(const LateralGrid& grid, std::vector<float> values
     if (!site[k]) values[k] = values[nearest[k]];
   }
   return values;
-}
-
-std::vector<float> SignedRegionDistance(const LateralGrid& grid, const std::vector<bool>& inside) {
-  // Pad by one node of "outside" so that the grid's edge bounds every region.
-  LateralGrid padded{grid.nx + 2,       grid.ny + 2, grid.x0 - grid.dx,
-                     grid.y0 - grid.dy, grid.dx,     grid.dy};
-  std::vector<bool> in_p(padded.size(), false), out_p(padded.size(), true);
-  bool any_in = false, any_out = false;
-  for (std::int64_t j = 0; j < grid.ny; ++j) {
-    for (std::int64_t i = 0; i < grid.nx; ++i) {
-      const bool in = inside[grid.Index(i, j)];
-      in_p[padded.Index(i + 1, j + 1)] = in;
-      out_p[padded.Index(i + 1, j + 1)] = !in;
-      any_in = any_in || in;
-      any_out = any_out || !in;
-    }
-  }
-  if (!any_in) return std::vector<float>(grid.size(), kInf);
-  std::vector<float> to_in, to_out;
-  DistanceTransform(padded, in_p, &to_in);
-  DistanceTransform(padded, out_p, &to_out);
-  const float half = static_cast<float>(0.5 * std::min(grid.dx, grid.dy));
-  std::vector<float> result(grid.size());
-  for (std::int64_t j = 0; j < grid.ny; ++j) {
-    for (std::int64_t i = 0; i < grid.nx; ++i) {
-      const std::int64_t k = padded.Index(i + 1, j + 1);
-      result[grid.Index(i, j)] = inside[grid.Index(i, j)] ? -(to_out[k] - half) : to_in[k] - half;
-    }
-  }
-  (void)any_out;
-  return result;
-}
-
-namespace {
-
-// The damped descent SignedDistanceToSurface falls back on: Gauss–Newton on the residual
-// (q − p_xy, h(q) − p_z) of f(q) = |q − p_xy|² + (h(q) − p_z)², each step halved until f
-// decreases. Returns f at the foot q it reaches (with h and its gradient there).
-double DescendToFoot(const LateralField& h, const Eigen::Vector3d& p_A, Eigen::Vector2d* q,
-                     double* hq, Eigen::Vector2d* g) {
-  constexpr int kMaxIterations = 4, kMaxHalvings = 12;
-  const Eigen::Vector2d p_xy = p_A.head<2>();
-  double f = (*q - p_xy).squaredNorm() + (*hq - p_A.z()) * (*hq - p_A.z());
-  for (int iteration = 0; iteration < kMaxIterations && f > 0.0; ++iteration) {
-    const Eigen::Vector2d grad = (*q - p_xy) + *g * (*hq - p_A.z());
-    // (I + g gᵀ)⁻¹ = I − g gᵀ / (1 + |g|²).
-    Eigen::Vector2d step = -(grad - *g * (g->dot(grad) / (1.0 + g->squaredNorm())));
-    // Settled: the step is below 1 nm or 10⁻³ of the distance (the distance's error is second
-    // order in the foot's).
-    const double settle = std::max(1e-9, 1e-3 * std::sqrt(f));
-    if (step.squaredNorm() < settle * settle) break;
-    bool accepted = false;
-    for (int halving = 0; halving < kMaxHalvings && !accepted; ++halving) {
-      const Eigen::Vector2d trial = *q + step;
-      Eigen::Vector2d g_trial;
-      const double h_trial = h.Sample(trial.x(), trial.y(), &g_trial);
-      const double f_trial =
-          (trial - p_xy).squaredNorm() + (h_trial - p_A.z()) * (h_trial - p_A.z());
-      if (f_trial < f) {
-        *q = trial;
-        *hq = h_trial;
-        *g = g_trial;
-        f = f_trial;
-        accepted = true;
-      } else {
-        step *= 0.5;
-      }
-    }
-    if (!accepted) break;
-  }
-  return f;
-}
-
-}  // namespace
-
-double SignedDistanceToSurface(const LateralField& h, const Eigen::Vector3d& p_A,
-                               Eigen::Vector3d* gradient) {
-  Eigen::Vector2d q = p_A.head<2>();
-  Eigen::Vector2d g;
-  double hq = h.Sample(q.x(), q.y(), &g);
-  // The sign comes from the vertical offset at p (which never lies).
-  const double vertical = p_A.z() - hq;
-  const double sign = vertical > 0.0 ? -1.0 : 1.0;  // below → negative
-  // From the vertical foot, the damped descent (its first step is the projection along the
-  // normal; undamped, that projection overshoots from foot to foot far from a curved surface,
-  // such as the eye's bowl seen from the vitreous).
-  const double distance = vertical == 0.0 ? 0.0 : std::sqrt(DescendToFoot(h, p_A, &q, &hq, &g));
-  if (gradient != nullptr) {
-    const Eigen::Vector3d offset = p_A - Eigen::Vector3d(q.x(), q.y(), hq);
-    const double length = offset.norm();
-    const Eigen::Vector3d n = Eigen::Vector3d(-g.x(), -g.y(), 1.0).normalized();
-    *gradient = length > 1e-12 ? Eigen::Vector3d(sign * offset / length) : Eigen::Vector3d(-n);
-  }
-  return sign * distance;
 }
 
 }  // namespace sclera

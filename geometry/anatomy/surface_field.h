@@ -52,22 +52,4 @@ void DistanceTransform(const LateralGrid& grid, const std::vector<bool>& site,
 /// `values` with every NaN replaced by the value of the nearest finite node; all NaN: zeros.
 [[nodiscard]] std::vector<float> FillAbsent(const LateralGrid& grid, std::vector<float> values);
 
-/// Signed lateral distance to the boundary of a region of nodes [m]: negative inside, positive
-/// outside, the boundary taken half a node spacing beyond the region's outermost nodes; nodes
-/// beyond the grid count as outside. All in: −∞; none in: +∞.
-[[nodiscard]] std::vector<float> SignedRegionDistance(const LateralGrid& grid,
-                                                      const std::vector<bool>& inside);
-
-/// Signed distance from p_A to the surface z = h(x, y) [m] (z grows with depth): positive
-/// above it (z < h), negative below. Found by a damped Gauss–Newton descent of the squared
-/// distance to the bilinear surface from the vertical foot (at most four steps; the first is the
-/// projection along the normal), so exact to the surface's interpolation wherever the nearest
-/// point is unique and on the grid, which holds near the surface. Far from a strongly curved
-/// surface (the eye's bowl seen from the vitreous, millimetres away) the descent stops short of
-/// the nearest point and overstates the distance (up to 4 % seen 3–10 mm inside an 11 mm bowl;
-/// the √3 Lipschitz constant the searches assume leaves 73 % for it). `gradient` (unit, in A) when
-/// non-null.
-[[nodiscard]] double SignedDistanceToSurface(const LateralField& h, const Eigen::Vector3d& p_A,
-                                             Eigen::Vector3d* gradient = nullptr);
-
 }  // namespace sclera

@@ -1,11 +1,13 @@
 #include "engine/planning/planning_problem.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <random>
 
 #include <gtest/gtest.h>
 
+#include "geometry/anatomy/height_slab.h"
 #include "tests/support/planning_scenes.h"
 
 namespace sclera {
@@ -189,6 +191,66 @@ TEST(PlanningProblem, RecentringComesAsNearTheIncisionAsTheStageLimitsAllow) {
   // Most tool lines miss the incision by more than the 3 µm box can make up.
   EXPECT_GE(bound_by_limits, 6);
   EXPECT_GE(interior, 4);
+}
+
+// Beside a post standing in the pupil (an island of the iris, its wall the edge of its nodes'
+// squares) the iris' margin distance is the distance to that wall less the margin: along a line
+// passing it, it changes by no more than the point moves and equals the distance to the nearest
+// of the post's squares — the truth from the scan's own nodes. (A maximum of lateral, top and
+// bottom terms over filled surfaces jumped here, by a third of a millimetre.)
+TEST(PlanningProblem, TheIrisDistanceBesideAPostIsTheDistanceToItsWall) {
+  test::SceneOptions o;
+  o.posts = {{-2.0 * kMm, 0.0, 0.4 * kMm}};
+  const auto scene = test::MakeAnteriorScene(o);
+  const AnatomyModel& model = *scene->model;
+  TissueSet iris;
+  iris.insert(Tissue::kIris);
+  // The post's nodes: the iris raised to the cornea in the pupil. The line below stays between
+  // the post's top and bottom (1.2 mm and 3.85 mm deep), so its nearest point is on the wall.
+  const GeometricScan& scan = model.scan();
+  const GeometricSurface* iris_top = scan.Find("iris_anterior");
+  ASSERT_NE(iris_top, nullptr);
+  std::vector<Eigen::Vector2d> post;
+  for (std::int64_t n = 0; n < scan.grid.size(); ++n) {
+    if (std::isfinite(iris_top->z[n]) && iris_top->z[n] < 2 * kMm) {
+      post.emplace_back(scan.grid.X(n % scan.grid.nx), scan.grid.Y(n / scan.grid.nx));
+    }
+  }
+  ASSERT_GT(post.size(), 100u);
+  const auto to_post = [&](const Eigen::Vector3d& p_M) {
+    const Eigen::Vector3d p = scan.X_MA.inverse() * p_M;
+    double best = INFINITY;
+    for (const Eigen::Vector2d& c : post) {
+      const double gx = std::max(std::abs(p.x() - c.x()) - 0.5 * scan.grid.dx, 0.0);
+      const double gy = std::max(std::abs(p.y() - c.y()) - 0.5 * scan.grid.dy, 0.0);
+      best = std::min(best, std::hypot(gx, gy));
+    }
+    return best;
+  };
+  const double margin = model.margin(Tissue::kIris);
+  const Eigen::Vector3d a(-2.8 * kMm, 0.43 * kMm, 2.9 * kMm), b(-1.2 * kMm, 0.47 * kMm, 3.0 * kMm);
+  constexpr int kSteps = 1600;
+  const double step = (b - a).norm() / kSteps;
+  double previous = model.MarginDistance(a, iris);
+  double least = previous;
+  int near = 0;
+  for (int k = 1; k <= kSteps; ++k) {
+    const Eigen::Vector3d p = a + (b - a) * (static_cast<double>(k) / kSteps);
+    const double d = model.MarginDistance(p, iris);
+    // Within the margin the distance is exact; beyond it the search may stop short by a tenth
+    // of the excess.
+    ASSERT_LE(std::abs(d - previous), step * 1.001 + 0.2 * std::max(d, 0.0) + 4 * kUm)
+        << k << ": " << previous / kUm << " um to " << d / kUm << " um";
+    const double truth = to_post(p) - margin;
+    if (truth < 0.0) {
+      ++near;
+      ASSERT_NEAR(d, truth, HeightSlab::kAbsoluteTolerance + 1e-9) << k;
+    }
+    least = std::min(least, d);
+    previous = d;
+  }
+  EXPECT_GT(near, 100);
+  EXPECT_LT(least, -0.02 * kMm);  // the line passes within 80 µm of the wall
 }
 
 }  // namespace

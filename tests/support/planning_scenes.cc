@@ -26,9 +26,13 @@ constexpr double kPostGap = 0.02 * kMm;
 // The iris' thickness under a post (the model's hidden-iris thickness elsewhere).
 constexpr double kIrisThickness = 0.45 * kMm;
 
-bool InPost(const std::vector<Post>& posts, double x, double y) {
+// A node is a post's when it lies within the post's radius less `inset`: the model's solid is
+// the union of its nodes' squares, each within half a cell's diagonal of its node, so an inset
+// of half the diagonal keeps the whole obstacle within the post's circle, its wall within a
+// diagonal of the circle.
+bool InPost(const std::vector<Post>& posts, double x, double y, double inset) {
   for (const Post& p : posts) {
-    if (std::hypot(x - p.x, y - p.y) <= p.radius) return true;
+    if (std::hypot(x - p.x, y - p.y) <= p.radius - inset) return true;
   }
   return false;
 }
@@ -156,7 +160,7 @@ std::unique_ptr<PlanningScene> MakeAnteriorScene(const SceneOptions& options) {
       ca.z[n] = static_cast<float>(PlanningScene::CorneaAnterior(x, y));
       cp.z[n] = static_cast<float>(PlanningScene::CorneaPosterior(x, y));
       double iris = PlanningScene::IrisAnterior(x, y);
-      if (InPost(options.posts, x, y)) {
+      if (InPost(options.posts, x, y, 0.5 * std::hypot(scan.grid.dx, scan.grid.dy))) {
         const double floor = std::isfinite(iris) ? iris : 3.4 * kMm;
         ip.z[n] = static_cast<float>(floor + kIrisThickness);
         iris = PlanningScene::CorneaPosterior(x, y) + kPostGap;
