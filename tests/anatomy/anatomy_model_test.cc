@@ -223,6 +223,64 @@ TEST(AnatomyModel, APointLabelledUnknownIsNeverOutsideTheUnknownAtAShadowsEdge) 
   EXPECT_GT(unknown, 300);
 }
 
+TEST(AnatomyModel, UnknownBeneathARaisedIrisColumnIsTheDistanceToItsWall) {
+  // The iris' back is hidden, so it is taken 0.45 mm thick and unknown below: where a column
+  // of it stands 0.6 mm higher (a fold or a post on the iris), the unknown's top has a cliff of
+  // 0.6 mm at the column's edge. Beside it the unknown is the column's wall, tens of micrometres
+  // away, not the floor 0.25 mm below; along a line past it the distance changes by no more
+  // than the point moves, and it is negative wherever the label is unknown.
+  const auto dome = [](double z0, double R) {
+    return [z0, R](double x, double y) { return z0 + R - std::sqrt(R * R - x * x - y * y); };
+  };
+  const Eigen::Vector2d column(1.1 * kMm, 0.0);
+  const double column_radius = 0.2 * kMm;
+  const auto raised = [&](double x, double y) {
+    return std::hypot(x - column.x(), y - column.y()) <= column_radius;
+  };
+  const GeometricScan scan = MakeScan(
+      {{"cornea_anterior", dome(0.2 * kMm, 8 * kMm)},
+       {"cornea_posterior", dome(0.9 * kMm, 7 * kMm)},
+       {"iris_anterior",
+        [&](double x, double y) {
+          return std::hypot(x, y) < 0.8 * kMm ? NAN : (raised(x, y) ? 1.2 * kMm : 1.8 * kMm);
+        }}},
+      kGrid, 2.4 * kMm);
+  const AnatomyModel model(scan, EyeKind::kAnterior, Fast());
+  // The raised nodes' squares: the unknown holds them at depth 2 mm (their unknown starts at
+  // 1.65 mm), so its distance is at most the lateral distance to them.
+  const auto to_raised = [&](const Eigen::Vector3d& p) {
+    double best = INFINITY;
+    for (std::int64_t n = 0; n < kGrid.size(); ++n) {
+      const double x = kGrid.X(n % kGrid.nx), y = kGrid.Y(n / kGrid.nx);
+      if (!raised(x, y)) continue;
+      best = std::min(best, std::hypot(std::max(std::abs(p.x() - x) - 0.5 * kGrid.dx, 0.0),
+                                       std::max(std::abs(p.y() - y) - 0.5 * kGrid.dy, 0.0)));
+    }
+    return best;
+  };
+  const Eigen::Vector3d a(0.6 * kMm, 0.26 * kMm, 2.0 * kMm), b(1.6 * kMm, 0.2 * kMm, 2.0 * kMm);
+  constexpr int kSteps = 2000;
+  const double step = (b - a).norm() / kSteps;
+  double previous = model.SignedDistance(Tissue::kUnknown, a).distance;
+  int beside = 0;
+  for (int k = 1; k <= kSteps; ++k) {
+    const Eigen::Vector3d p = a + (b - a) * (static_cast<double>(k) / kSteps);
+    const double d = model.SignedDistance(Tissue::kUnknown, p).distance;
+    ASSERT_LE(std::abs(d - previous), step * 1.001 + 4 * kUm)
+        << k << ": " << previous / kUm << " um to " << d / kUm << " um";
+    // A point labelled unknown is inside the unknown. (Not the converse: where the unknown's
+    // top takes its neighbours' shallowest depth it overlaps the iris, whose label wins.)
+    if (model.LabelAt(p) == Tissue::kUnknown) {
+      ASSERT_LE(d, 1e-9) << k;
+    }
+    const double lateral = to_raised(p);
+    ASSERT_LE(d, lateral + 1e-9) << k;
+    if (lateral > 0.0 && lateral < 0.1 * kMm) ++beside;
+    previous = d;
+  }
+  EXPECT_GT(beside, 100);  // the line passes beside the column, within 0.1 mm of it
+}
+
 TEST(AnatomyModel, OctreeLabelsMatchTheRegionsAndKeepAThinCapsule) {
   // Anterior: cornea, then a lens whose posterior capsule (12 µm) is thinner than a voxel.
   const auto dome = [](double z0, double R) {
