@@ -1,6 +1,10 @@
-# The task-file schema and the procedures live here. No task sources exist yet: the target is
-# an interface over sclera::geometry so that the dependency direction engine → tasks → geometry
-# is fixed by the build from the start.
-add_library(sclera_tasks INTERFACE)
+# The task-file schema and its parser; the procedures (goal geometry, phases, success criteria)
+# will join them. Over sclera::geometry only: engine → tasks → geometry.
+add_library(sclera_tasks
+  task_file.cc
+)
 add_library(sclera::tasks ALIAS sclera_tasks)
-target_link_libraries(sclera_tasks INTERFACE sclera::geometry)
+target_include_directories(sclera_tasks PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(sclera_tasks
+  PUBLIC sclera::geometry
+  PRIVATE sclera_warnings)

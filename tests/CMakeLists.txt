@@ -44,3 +44,7 @@ include(${CMAKE_CURRENT_SOURCE_DIR}/anatomy.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/anatomy_export.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/calibration.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/planning.cmake OPTIONAL)
+
+sclera_test(tasks_tests
+  SOURCES tasks/task_file_test.cc
+  LIBS sclera::tasks)

@@ -36,6 +36,8 @@ inline constexpr Dimension kAngularJerk{.angle = 1, .time = -3};
 inline constexpr Dimension kLengthPerCount{.length = 1, .count = -1};
 inline constexpr Dimension kAnglePerCount{.angle = 1, .count = -1};
 inline constexpr Dimension kLengthPerAngle{.length = 1, .angle = -1};
+inline constexpr Dimension kVolume{.length = 3};
+inline constexpr Dimension kVolumeFlow{.length = 3, .time = -1};
 }  // namespace dim
 
 /// A human name for a dimension ("length", "angular speed", …) and the units that express it,
@@ -50,7 +52,7 @@ struct Quantity {
 
 /// Parses "<number> <unit>" — e.g. "0.2 mm", "15 deg", "1 um", "0.5 mm/s", "2 deg/s^2",
 /// "0.0054 deg/count", "1.219 mm/rev" — into SI. Units are products and quotients of
-/// m mm um µm nm, rad mrad deg rev turn, s ms us, Hz kHz, kg g, count cnt, with optional
+/// m mm um µm nm, rad mrad deg rev turn, s ms us min, Hz kHz, kg g, count cnt, mL uL, with optional
 /// integer powers (^2). A plain number without a unit is dimensionless.
 /// @throws std::invalid_argument naming the text and what was expected, for a malformed
 ///         number, an unknown unit, or a non-finite value.

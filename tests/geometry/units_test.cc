@@ -35,6 +35,12 @@ TEST(Units, ConvertsToSi) {
   EXPECT_DOUBLE_EQ(ParseQuantityAs("+2.5e-1 mm", dim::kLength), 0.25e-3);
   EXPECT_DOUBLE_EQ(ParseQuantityAs("100", dim::kDimensionless), 100.0);
   EXPECT_DOUBLE_EQ(ParseQuantityAs("  7mm ", dim::kLength), 7e-3);
+  // Volumes and flows (an aspiration schedule): 1 mL = 1 cm³ = 10⁻⁶ m³, 1 min = 60 s.
+  EXPECT_DOUBLE_EQ(ParseQuantityAs("2 min", dim::kTime), 120.0);
+  EXPECT_DOUBLE_EQ(ParseQuantityAs("30 mL/min", dim::kVolumeFlow), 30e-6 / 60.0);
+  EXPECT_DOUBLE_EQ(ParseQuantityAs("5 uL/s", dim::kVolumeFlow), 5e-9);
+  EXPECT_DOUBLE_EQ(ParseQuantityAs("1000 mm^3", dim::kVolume), 1e-6);
+  EXPECT_DOUBLE_EQ(ParseQuantityAs("1 ml", dim::kVolume), ParseQuantityAs("1000 mm^3", dim::kVolume));
 }
 
 TEST(Units, WrongDimensionNamesWhatWasExpected) {
