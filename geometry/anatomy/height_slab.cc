@@ -214,12 +214,19 @@ HeightSlab::HeightSlab(const LateralGrid& grid, const std::vector<bool>& present
       (has_bottom_ && static_cast<std::int64_t>(bottom.size()) != n)) {
     throw std::invalid_argument("HeightSlab: flags or depths do not match the grid");
   }
+  if (options.beyond_present && (has_top_ || has_bottom_)) {
+    throw std::invalid_argument(
+        "HeightSlab: a solid present beyond the grid has no faces (it is lateral only)");
+  }
   bool any = options.beyond_present;
   for (std::int64_t k = 0; k < n; ++k) {
     if (!present[k]) continue;
     any = true;
     if ((has_top_ && !std::isfinite(top[k])) || (has_bottom_ && !std::isfinite(bottom[k]))) {
       throw std::invalid_argument("HeightSlab: a present node's depth is not finite");
+    }
+    if (has_top_ && has_bottom_ && top[k] > bottom[k]) {
+      throw std::invalid_argument("HeightSlab: a present node's top lies below its bottom");
     }
   }
   if (!any) throw std::invalid_argument("HeightSlab: no node is present");
@@ -481,8 +488,12 @@ double HeightSlab::SignedDistance(const Eigen::Vector3d& p_A, Eigen::Vector3d* g
   // A box at squared distance b2 can hold a nearer point only if it is nearer than the best so
   // far by more than the tolerance: b2 < reach2.
   double reach2 = kInf;
+  // Stopping within k/(1 + k) of the best so far's excess keeps the result within k of the
+  // true distance's excess.
+  exact_within = std::max(exact_within, 0.0);
   const auto tolerance = [&] {
-    return std::max(kAbsoluteTolerance, kRelativeTolerance * (std::sqrt(best2) - exact_within));
+    return std::max(kAbsoluteTolerance, kRelativeTolerance / (1.0 + kRelativeTolerance) *
+                                            (std::sqrt(best2) - exact_within));
   };
   const auto consider = [&](double d2, const Eigen::Vector3d& f, Part kind) {
     if (!(d2 < best2)) return false;

@@ -27,7 +27,8 @@ namespace sclera {
 class HeightSlab {
  public:
   struct Options {
-    /// Nodes beyond the grid count as present (the region beyond what a scan observed).
+    /// Nodes beyond the grid count as present (the region beyond what a scan observed); only
+    /// for a solid without faces (lateral only).
     bool beyond_present = false;
     /// Within this distance of the boundary [m] the distance is exact to kAbsoluteTolerance;
     /// beyond it the search may stop up to kRelativeTolerance of the excess short.
@@ -39,8 +40,9 @@ class HeightSlab {
   HeightSlab() = default;
   /// @param present one flag per node of `grid`.
   /// @param top, bottom node depths [m] (values at absent nodes are ignored); empty: absent.
-  /// @throws std::invalid_argument on sizes that do not match the grid, no present node, or
-  ///         non-finite depths at present nodes.
+  /// @throws std::invalid_argument on sizes that do not match the grid, no present node,
+  ///         non-finite depths at present nodes, a top below its bottom, or faces with
+  ///         `beyond_present`.
   HeightSlab(const LateralGrid& grid, const std::vector<bool>& present,
              const std::vector<float>& top, const std::vector<float>& bottom,
              const Options& options);
@@ -60,9 +62,10 @@ class HeightSlab {
 
   /// Signed distance from p_A to the solid's boundary [m]: negative inside. Never understated;
   /// overstated by at most max(kAbsoluteTolerance, kRelativeTolerance × (d − exact_within)),
-  /// exact_within from the options unless given. `gradient` (unit, in A) when non-null: from
-  /// the nearest boundary point to p, signed (the boundary's outward normal where p lies on
-  /// it). No allocation.
+  /// exact_within from the options unless given (negative: 0). A solid without a boundary
+  /// (every node present, within and beyond the grid, no faces) is −∞ away inside. `gradient`
+  /// (unit, in A) when non-null: from the nearest boundary point to p, signed (the boundary's
+  /// outward normal where p lies on it). No allocation.
   [[nodiscard]] double SignedDistance(const Eigen::Vector3d& p_A,
                                       Eigen::Vector3d* gradient = nullptr) const {
     return SignedDistance(p_A, gradient, options_.exact_within);

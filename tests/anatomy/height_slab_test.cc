@@ -273,6 +273,84 @@ TEST(HeightSlab, RefusesWhatIsNotASolid) {
   std::vector<float> bad = z;
   bad[4] = NAN;
   EXPECT_THROW(HeightSlab(grid, Everywhere(grid), bad, {}, {}), std::invalid_argument);
+  // A top below its bottom holds nothing: its faces would be candidates of no solid.
+  std::vector<float> top = z, bottom(9, 2e-3f);
+  top[4] = 3e-3f;
+  EXPECT_THROW(HeightSlab(grid, Everywhere(grid), top, bottom, {}), std::invalid_argument);
+  // Present beyond the grid is lateral only (faces held beyond it are not searched).
+  HeightSlab::Options beyond;
+  beyond.beyond_present = true;
+  EXPECT_THROW(HeightSlab(grid, Everywhere(grid), z, {}, beyond), std::invalid_argument);
+}
+
+// Random solids — islands, holes and checkerboards of present nodes, steep random depths, a top
+// only, a bottom only or both — and points about them, inside and out, near walls, corners and
+// beyond the grid. The nearest boundary point the search returns (p − d g) must lie on the
+// solid (outside) or on its complement (inside): otherwise the distance is understated. And the
+// distance must agree with the brute force within its tolerance.
+TEST(HeightSlab, ItsNearestPointIsOnTheBoundaryOfRandomSolids) {
+  std::mt19937 rng(17);
+  std::uniform_int_distribution<int> mask_kind(0, 2), faces(0, 2);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  int checked = 0, inside = 0;
+  for (int solid = 0; solid < 24; ++solid) {
+    const LateralGrid grid{9, 7, 0.0, 0.0, 50e-6, 70e-6};
+    std::vector<bool> present(grid.size());
+    std::vector<float> top(grid.size()), bottom(grid.size());
+    const int kind = mask_kind(rng);
+    for (std::int64_t j = 0; j < grid.ny; ++j) {
+      for (std::int64_t i = 0; i < grid.nx; ++i) {
+        const std::int64_t n = grid.Index(i, j);
+        present[n] = kind == 0   ? unit(rng) < 0.6   // scattered
+                     : kind == 1 ? (i + j) % 2 == 0  // checkerboard
+                                 : std::hypot(i - 4.0, j - 3.0) > 1.5 ||
+                                       (i == 4 && j == 3);  // ring + island
+        top[n] = static_cast<float>(0.2e-3 * unit(rng));
+        bottom[n] = static_cast<float>(top[n] + 0.05e-3 + 0.2e-3 * unit(rng));
+      }
+    }
+    if (std::none_of(present.begin(), present.end(), [](bool b) { return b; })) continue;
+    const int f = faces(rng);
+    const HeightSlab s(grid, present, f != 1 ? top : std::vector<float>{},
+                       f != 0 ? bottom : std::vector<float>{}, {});
+    // Whether q lies in the closure of the solid (or of its complement): some point of a box
+    // about it does (its 27 points, so edges and corners count), 1 nm across and 10 nm deep
+    // (the faces' slopes stay below 10).
+    const auto in_closure = [&](const Eigen::Vector3d& q, bool of_solid) {
+      constexpr double e = 1e-9;
+      for (int a = -1; a <= 1; ++a) {
+        for (int b = -1; b <= 1; ++b) {
+          for (int c = -1; c <= 1; ++c) {
+            if (s.Contains(q + e * Eigen::Vector3d(a, b, 10 * c)) == of_solid) return true;
+          }
+        }
+      }
+      return false;
+    };
+    for (int k = 0; k < 40; ++k) {
+      const Eigen::Vector3d p((unit(rng) * 1.2 - 0.1) * 8 * grid.dx,
+                              (unit(rng) * 1.2 - 0.1) * 6 * grid.dy,
+                              (unit(rng) * 0.8 - 0.2) * 1e-3);
+      Eigen::Vector3d g;
+      const double d = s.SignedDistance(p, &g);
+      ASSERT_TRUE(std::isfinite(d)) << solid << "/" << k;
+      if (d == 0.0) continue;
+      const bool in = d < 0.0;
+      ASSERT_EQ(in, s.Contains(p)) << solid << "/" << k;
+      const Eigen::Vector3d foot = p - d * g;
+      ASSERT_TRUE(in_closure(foot, !in)) << solid << "/" << k << ": foot " << foot.transpose();
+      // The brute force looks 0.3 mm about p; farther distances are checked by the foot alone.
+      if (std::abs(d) < 0.25e-3) {
+        const double truth = BruteForce(s, p, 0.3e-3, 1e-6);
+        // The lattice's half diagonal (0.7 µm) times the steepest face (slope ~4): 3 µm.
+        ASSERT_NEAR(d, truth, 3 * kUm + HeightSlab::kAbsoluteTolerance) << solid << "/" << k;
+      }
+      ++checked;
+      inside += in ? 1 : 0;
+    }
+  }
+  EXPECT_GT(checked, 600);
+  EXPECT_GT(inside, 60);
 }
 
 }  // namespace
