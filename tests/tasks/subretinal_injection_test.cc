@@ -1,0 +1,103 @@
+#include "tasks/subretinal_injection.h"
+
+#include <cmath>
+#include <regex>
+
+#include <gtest/gtest.h>
+
+namespace sclera {
+namespace {
+
+constexpr double kMm = 1e-3, kUm = 1e-6;
+
+// A posterior scan of a retina whose ILM is the plane z = 1 mm + slope·x and whose RPE lies
+// 0.25 mm deeper (frame A = M), over 3 mm × 2.5 mm at 25 µm.
+AnatomyModel TiltedRetina(double slope) {
+  GeometricScan scan;
+  scan.grid = LateralGrid{121, 101, -1.5 * kMm, -1.25 * kMm, 25 * kUm, 25 * kUm};
+  scan.in_view.assign(scan.grid.size(), true);
+  scan.bottom.assign(scan.grid.size(), static_cast<float>(2.4 * kMm));
+  GeometricSurface ilm{"ilm", std::vector<float>(scan.grid.size())};
+  GeometricSurface rpe{"rpe", std::vector<float>(scan.grid.size())};
+  for (std::int64_t j = 0; j < scan.grid.ny; ++j) {
+    for (std::int64_t i = 0; i < scan.grid.nx; ++i) {
+      const double z = 1 * kMm + slope * scan.grid.X(i);
+      ilm.z[scan.grid.Index(i, j)] = static_cast<float>(z);
+      rpe.z[scan.grid.Index(i, j)] = static_cast<float>(z + 0.25 * kMm);
+    }
+  }
+  scan.surfaces = {ilm, rpe};
+  AnatomyOptions options;
+  options.build_octree = false;
+  return AnatomyModel(scan, EyeKind::kPosterior, options);
+}
+
+SubretinalInjectionSpec EnFace(double x, double y) {
+  SubretinalInjectionSpec s;
+  s.target_en_face = Eigen::Vector2d(x, y);
+  s.above_rpe = 10 * kUm;
+  s.pre_injection_height = 1 * kMm;
+  s.step = 1 * kUm;
+  return s;
+}
+
+TEST(SubretinalInjection, PlacesTheInjectionOnTheAxisThroughTheTarget) {
+  const double slope = 0.1;
+  const AnatomyModel model = TiltedRetina(slope);
+  const Eigen::Vector3d incision(-4 * kMm, 0.3 * kMm, -1 * kMm);
+  const SubretinalGeometry g =
+      PlaceSubretinalInjection(EnFace(0.2 * kMm, -0.1 * kMm), model, incision);
+  ASSERT_TRUE(g.ok) << g.why;
+  // Truth from the planes: the en-face point on the ILM, the axis through it, the RPE plane's
+  // crossing 0.25 mm / (u_z − slope u_x) further along it.
+  const Eigen::Vector3d ilm(0.2 * kMm, -0.1 * kMm, 1 * kMm + slope * 0.2 * kMm);
+  const Eigen::Vector3d u = (ilm - incision).normalized();
+  const Eigen::Vector3d rpe = ilm + 0.25 * kMm / (u.z() - slope * u.x()) * u;
+  constexpr double kTol = 0.2 * kUm;  // the bisection's 0.1 µm and the model's float depths
+  // The axis' direction within the target's error over the distance from the incision.
+  EXPECT_NEAR((g.axis_M - u).norm(), 0.0, 2 * kTol / (ilm - incision).norm());
+  EXPECT_NEAR((g.p_M_ilm - ilm).norm(), 0.0, kTol);
+  EXPECT_NEAR((g.p_M_rpe - rpe).norm(), 0.0, kTol);
+  EXPECT_NEAR(g.retina_thickness, (rpe - ilm).norm(), 2 * kTol);
+  EXPECT_NEAR((g.p_M_final - (rpe - 10 * kUm * u)).norm(), 0.0, 2 * kTol);
+  EXPECT_NEAR((g.p_M_pre_injection - (ilm - 1 * kMm * u)).norm(), 0.0, kTol);
+  // 1 mm of vitreous and all but 10 µm of the retina, in 1 µm steps.
+  const double path = 1 * kMm + (rpe - ilm).norm() - 10 * kUm;
+  EXPECT_NEAR(g.near_field_steps, std::ceil(path / kUm), 1.0);
+  // The final tip is in the retina, nearer the RPE than the ILM.
+  EXPECT_EQ(model.LabelAt(g.p_M_final), Tissue::kRetina);
+  EXPECT_LT((g.p_M_final - g.p_M_rpe).norm(), (g.p_M_final - g.p_M_ilm).norm());
+}
+
+TEST(SubretinalInjection, ADepthBelowTheIlmIsMeasuredAlongTheAxis) {
+  const AnatomyModel model = TiltedRetina(0.0);
+  const Eigen::Vector3d incision(-4 * kMm, 0.0, -1 * kMm);
+  SubretinalInjectionSpec s = EnFace(0.0, 0.0);
+  s.below_ilm = 0.1 * kMm;
+  const SubretinalGeometry g = PlaceSubretinalInjection(s, model, incision);
+  ASSERT_TRUE(g.ok) << g.why;
+  EXPECT_NEAR((g.p_M_final - g.p_M_ilm).norm(), 0.1 * kMm, 0.2 * kUm);
+  EXPECT_NEAR((g.p_M_final - g.p_M_ilm).normalized().dot(g.axis_M), 1.0, 1e-9);
+}
+
+TEST(SubretinalInjection, SaysWhyWhenThereIsNoRoomOrNoRetina) {
+  const AnatomyModel model = TiltedRetina(0.0);
+  // Steeply down onto the target: 0.25 mm / sin(68°) = 0.27 mm of retina along the axis.
+  const Eigen::Vector3d incision(-2 * kMm, 0.0, -4 * kMm);
+  SubretinalInjectionSpec thick = EnFace(0.0, 0.0);
+  thick.above_rpe = 0.4 * kMm;  // more than that
+  const SubretinalGeometry a = PlaceSubretinalInjection(thick, model, incision);
+  EXPECT_FALSE(a.ok);
+  EXPECT_TRUE(std::regex_search(
+      a.why,
+      std::regex(
+          R"(the retina is 2[5-9]\d\.?\d* um thick along the axis .* 400 um above the RPE leaves no depth)")))
+      << a.why;
+  const SubretinalGeometry b = PlaceSubretinalInjection(EnFace(5 * kMm, 0.0), model, incision);
+  EXPECT_FALSE(b.ok);
+  EXPECT_TRUE(std::regex_search(b.why, std::regex(R"(no retina below the en-face target)")))
+      << b.why;
+}
+
+}  // namespace
+}  // namespace sclera
