@@ -1,0 +1,179 @@
+#include "tasks/lens_extraction.h"
+
+#include <cmath>
+#include <limits>
+#include <numbers>
+
+#include <Eigen/Dense>
+
+namespace sclera {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// The scan's surface `label` sampled at (x, y) in M: the height field's bilinear depth, taken
+// along z_A (the scans here are posed with z_A along z_M; a tilted scan is followed by its
+// own lateral position). NaN where absent or outside.
+double SurfaceDepth(const GeometricScan& scan, const GeometricSurface& s, double x, double y) {
+  const Eigen::Vector3d p_A = scan.X_MA.inverse() * Eigen::Vector3d(x, y, 0.0);
+  const LateralGrid& g = scan.grid;
+  const double u = (p_A.x() - g.x0) / g.dx, v = (p_A.y() - g.y0) / g.dy;
+  if (!(u >= 0.0 && v >= 0.0 && u <= static_cast<double>(g.nx - 1) &&
+        v <= static_cast<double>(g.ny - 1))) {
+    return kNaN;
+  }
+  const std::int64_t i = std::min<std::int64_t>(static_cast<std::int64_t>(u), g.nx - 2);
+  const std::int64_t j = std::min<std::int64_t>(static_cast<std::int64_t>(v), g.ny - 2);
+  const double fu = u - static_cast<double>(i), fv = v - static_cast<double>(j);
+  const double z00 = s.z[g.Index(i, j)], z10 = s.z[g.Index(i + 1, j)], z01 = s.z[g.Index(i, j + 1)],
+               z11 = s.z[g.Index(i + 1, j + 1)];
+  const double z_A = (1 - fv) * ((1 - fu) * z00 + fu * z10) + fv * ((1 - fu) * z01 + fu * z11);
+  return (scan.X_MA * Eigen::Vector3d(p_A.x(), p_A.y(), z_A)).z();
+}
+
+}  // namespace
+
+double CapsuleFit::Depth(double x, double y) const {
+  const double r2 =
+      (x - centre_M.x()) * (x - centre_M.x()) + (y - centre_M.y()) * (y - centre_M.y());
+  if (!ok || r2 > radius * radius) return kNaN;
+  return centre_M.z() + std::sqrt(radius * radius - r2);
+}
+
+CapsuleFit FitPosteriorCapsule(const GeometricScan& scan, const Eigen::Vector2d& axis_M,
+                               double radius) {
+  CapsuleFit fit;
+  const GeometricSurface* lp = scan.Find("lens_posterior");
+  if (lp == nullptr) {
+    fit.why = "the scan has no lens_posterior surface";
+    return fit;
+  }
+  std::vector<Eigen::Vector3d> points;
+  for (std::int64_t n = 0; n < scan.grid.size(); ++n) {
+    if (!std::isfinite(lp->z[n])) continue;
+    const Eigen::Vector3d p_M =
+        scan.X_MA *
+        Eigen::Vector3d(scan.grid.X(n % scan.grid.nx), scan.grid.Y(n / scan.grid.nx), lp->z[n]);
+    if ((p_M.head<2>() - axis_M).norm() <= radius) points.push_back(p_M);
+  }
+  fit.samples = static_cast<int>(points.size());
+  if (points.size() < 20) {
+    fit.why = "only " + std::to_string(points.size()) +
+              " posterior capsule samples within the capsulorhexis (at least 20 are needed)";
+    return fit;
+  }
+  // Algebraic: |p|² + a·p + b = 0, linear in (a, b); centre −a/2, radius² = |a|²/4 − b. The
+  // points are taken about their mean for conditioning.
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& p : points) mean += p;
+  mean /= static_cast<double>(points.size());
+  Eigen::MatrixXd A(points.size(), 4);
+  Eigen::VectorXd rhs(points.size());
+  for (std::size_t k = 0; k < points.size(); ++k) {
+    const Eigen::Vector3d q = points[k] - mean;
+    A.row(static_cast<Eigen::Index>(k)) << q.x(), q.y(), q.z(), 1.0;
+    rhs(static_cast<Eigen::Index>(k)) = -q.squaredNorm();
+  }
+  const Eigen::Vector4d s = A.colPivHouseholderQr().solve(rhs);
+  Eigen::Vector3d c = -0.5 * s.head<3>();
+  double r2 = c.squaredNorm() - s(3);
+  if (!(r2 > 0.0)) {
+    fit.why = "the posterior capsule samples fit no sphere";
+    return fit;
+  }
+  double R = std::sqrt(r2);
+  // Geometric refinement: residuals |q − c| − R, Gauss–Newton in (c, R).
+  for (int iteration = 0; iteration < 10; ++iteration) {
+    Eigen::MatrixXd J(points.size(), 4);
+    Eigen::VectorXd e(points.size());
+    for (std::size_t k = 0; k < points.size(); ++k) {
+      const Eigen::Vector3d d = points[k] - mean - c;
+      const double len = d.norm();
+      e(static_cast<Eigen::Index>(k)) = len - R;
+      J.row(static_cast<Eigen::Index>(k)) << -d.x() / len, -d.y() / len, -d.z() / len, -1.0;
+    }
+    const Eigen::Vector4d step = J.colPivHouseholderQr().solve(-e);
+    c += step.head<3>();
+    R += step(3);
+    if (step.norm() < 1e-12) break;
+  }
+  fit.centre_M = c + mean;
+  fit.radius = R;
+  // A posterior capsule bulges backward: the samples lie on the sphere's deeper half.
+  double sum2 = 0.0;
+  int deeper = 0;
+  for (const Eigen::Vector3d& p : points) {
+    const double e = (p - fit.centre_M).norm() - R;
+    sum2 += e * e;
+    fit.max_residual = std::max(fit.max_residual, std::abs(e));
+    deeper += p.z() > fit.centre_M.z() ? 1 : 0;
+  }
+  fit.rms_residual = std::sqrt(sum2 / static_cast<double>(points.size()));
+  if (deeper * 10 < fit.samples * 9) {
+    fit.why = "the fitted sphere's centre is not in front of the posterior capsule (not a bowl)";
+    return fit;
+  }
+  fit.ok = true;
+  return fit;
+}
+
+std::vector<SweepLayer> PlanLensSweep(const LensExtractionSpec& spec, const GeometricScan& scan,
+                                      const CapsuleFit& capsule, const Eigen::Vector2d& axis_M,
+                                      double capsule_margin) {
+  std::vector<SweepLayer> layers;
+  const GeometricSurface* la = scan.Find("lens_anterior");
+  if (la == nullptr || !capsule.ok) return layers;
+  const double R = spec.capsulorhexis_radius, h = spec.track_spacing;
+  // A point of the sweep: inside the capsulorhexis, below the anterior surface (where it is
+  // seen) and the margin above the fitted posterior capsule.
+  const auto inside = [&](const Eigen::Vector3d& p) {
+    if ((p.head<2>() - axis_M).norm() > R) return false;
+    const double front = SurfaceDepth(scan, *la, p.x(), p.y());
+    const double back = capsule.Depth(p.x(), p.y());
+    return std::isfinite(front) && std::isfinite(back) && p.z() >= front &&
+           p.z() <= back - capsule_margin;
+  };
+  // The track candidates of one layer, in sweep order.
+  const auto track = [&](double z) {
+    std::vector<Eigen::Vector3d> t;
+    if (spec.pattern == SweepPattern::kSpiral) {
+      // Archimedean, r = h θ / 2π, from the axis out; arc steps of at most h.
+      for (double theta = 0.0;;) {
+        const double r = h * theta / (2 * std::numbers::pi);
+        if (r > R) break;
+        t.emplace_back(axis_M.x() + r * std::cos(theta), axis_M.y() + r * std::sin(theta), z);
+        // The arc's length per radian is hypot(r, h / 2π); near the axis that changes fast, so
+        // the step is also held to a quarter radian.
+        theta += std::min(h / std::hypot(r, h / (2 * std::numbers::pi)), 0.25);
+      }
+    } else {
+      // Rows along x_M, h apart, alternating in direction.
+      const int rows = static_cast<int>(std::floor(R / h));
+      for (int k = -rows; k <= rows; ++k) {
+        const double y = axis_M.y() + k * h;
+        const double half = std::sqrt(std::max(R * R - (k * h) * (k * h), 0.0));
+        const int n = std::max(1, static_cast<int>(std::ceil(2 * half / h)));
+        for (int m = 0; m <= n; ++m) {
+          const double f = static_cast<double>((k + rows) % 2 == 0 ? m : n - m) / n;
+          t.emplace_back(axis_M.x() - half + 2 * half * f, y, z);
+        }
+      }
+    }
+    return t;
+  };
+  // The lens' front at the axis, and the capsule fit's back there.
+  const double front = SurfaceDepth(scan, *la, axis_M.x(), axis_M.y());
+  const double back = capsule.Depth(axis_M.x(), axis_M.y()) - capsule_margin;
+  if (!std::isfinite(front) || !std::isfinite(back)) return layers;
+  for (double z = front + 0.5 * spec.layer_thickness; z <= back; z += spec.layer_thickness) {
+    SweepLayer layer;
+    layer.depth = z;
+    for (const Eigen::Vector3d& p : track(z)) {
+      if (inside(p)) layer.waypoints.push_back(p);
+    }
+    if (!layer.waypoints.empty()) layers.push_back(std::move(layer));
+  }
+  return layers;
+}
+
+}  // namespace sclera

@@ -1,0 +1,51 @@
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "geometry/anatomy/optical_correction.h"
+#include "tasks/task_file.h"
+
+namespace sclera {
+
+/// The posterior capsule as a sphere fitted to the segmented lens_posterior surface (its deeper
+/// cap: the capsule bulges backward), for margins where the capsule is hidden. In M [m].
+struct CapsuleFit {
+  bool ok = false;
+  std::string why;
+  Eigen::Vector3d centre_M = Eigen::Vector3d::Zero();
+  double radius = 0.0;
+  double rms_residual = 0.0;  ///< of the samples' distances from the sphere [m]
+  double max_residual = 0.0;
+  int samples = 0;
+  /// Where the fitted capsule lies at (x, y) in M: the sphere's deeper cap (NaN beyond it).
+  [[nodiscard]] double Depth(double x, double y) const;
+};
+
+/// Least squares (algebraic, then refined geometrically by Gauss–Newton) over the scan's
+/// lens_posterior samples within `radius` of `axis_M` (a point on the optical axis) laterally.
+/// Not ok, saying why, with fewer than 20 samples or a fit that is not a bowl.
+[[nodiscard]] CapsuleFit FitPosteriorCapsule(const GeometricScan& scan,
+                                             const Eigen::Vector2d& axis_M, double radius);
+
+/// One layer of the sweep: the tool-tip path at one depth, as waypoints in M [m].
+struct SweepLayer {
+  double depth = 0.0;  ///< z_M
+  std::vector<Eigen::Vector3d> waypoints;
+};
+
+/// The lens sweep's layers, anterior to posterior: at depths from the lens' anterior surface
+/// (its apex) in steps of layer_thickness, each a spiral about the axis or a raster along x_M
+/// with track_spacing between tracks (waypoints at most track_spacing apart along them), kept
+/// within the capsulorhexis radius, below the lens' anterior surface and at least
+/// `capsule_margin` above the fitted posterior capsule (where that region clips a track,
+/// consecutive waypoints may lie farther apart). Layers with nothing left are omitted.
+[[nodiscard]] std::vector<SweepLayer> PlanLensSweep(const LensExtractionSpec& spec,
+                                                    const GeometricScan& scan,
+                                                    const CapsuleFit& capsule,
+                                                    const Eigen::Vector2d& axis_M,
+                                                    double capsule_margin);
+
+}  // namespace sclera
