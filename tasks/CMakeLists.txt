@@ -1,6 +1,7 @@
 # The task-file schema and its parser; the procedures (goal geometry, phases, success criteria)
 # will join them. Over sclera::geometry only: engine → tasks → geometry.
 add_library(sclera_tasks
+  docking.cc
   lens_extraction.cc
   subretinal_injection.cc
   task_file.cc

@@ -1,0 +1,43 @@
+#pragma once
+
+#include <span>
+#include <string>
+
+#include <Eigen/Core>
+
+#include "geometry/kinematics/calibrated_arm.h"
+#include "geometry/math/rigid_transform.h"
+
+namespace sclera {
+
+/// Where to dock an arm for a task: its base frame B (the RCM, at stage home) on the incision,
+/// turned so that the tool axis at the middle of the joints' ranges (θ1, θ2; d3 and θ4 do not
+/// turn it) points at the targets' mean direction from the incision, and rolled about that
+/// direction so that joint 1's drive (on its axis, −z_B from the RCM, out of the eye) stands as
+/// high as it can (toward −z_M, the microscope's side). X_MB.
+[[nodiscard]] RigidTransform DockingPose(const RobotDescription& robot, const std::string& arm,
+                                         const Eigen::Vector3d& p_M_incision,
+                                         std::span<const Eigen::Vector3d> targets_M);
+
+/// Which targets the docked arm's tip reaches within its joint limits (README "Docking and
+/// reach").
+struct ReachReport {
+  int targets = 0;
+  int reachable = 0;
+  double worst_miss = 0.0;  ///< the largest distance from a target to the nearest tip [m]
+  Eigen::Vector3d worst_M = Eigen::Vector3d::Zero();  ///< that target
+  [[nodiscard]] bool all() const { return reachable == targets; }
+  [[nodiscard]] double fraction() const {
+    return targets > 0 ? static_cast<double>(reachable) / targets : 1.0;
+  }
+  /// "all 240 targets within reach" or "12 of 240 targets out of reach; the worst 0.84 mm
+  /// beyond the tip's reach at [x, y, z] mm".
+  [[nodiscard]] std::string Summary() const;
+};
+
+/// The tip-position IK for every target at the stage's home reading; a target is reached when
+/// the IK converges (or reaches it at a limit).
+[[nodiscard]] ReachReport CheckReach(const CalibratedArm& arm,
+                                     std::span<const Eigen::Vector3d> targets_M);
+
+}  // namespace sclera

@@ -1,0 +1,80 @@
+#include "tasks/docking.h"
+
+#include <random>
+#include <regex>
+
+#include <gtest/gtest.h>
+
+#include "geometry/robot/robot_description.h"
+
+namespace sclera {
+namespace {
+
+constexpr double kMm = 1e-3;
+
+RobotDescription Robot() {
+  return LoadRobotDescription(std::filesystem::path(SCLERA_DATA_DIR) / "robots" / "iriss2.yaml");
+}
+
+TEST(Docking, TheMiddleOfTheJointsPointsAtTheTargets) {
+  const RobotDescription robot = Robot();
+  const Eigen::Vector3d incision(-4 * kMm, 1 * kMm, 0.5 * kMm);
+  const std::vector<Eigen::Vector3d> targets = {{0.5 * kMm, 0.0, 3 * kMm},
+                                                {-0.5 * kMm, 0.4 * kMm, 3.2 * kMm}};
+  const RigidTransform X_MB = DockingPose(robot, "right", incision, targets);
+  EXPECT_NEAR((X_MB.translation() - incision).norm(), 0.0, 1e-15);
+  const CalibratedArm arm(robot, Calibration::Nominal(robot, "right", X_MB));
+  JointVector q = 0.5 * (robot.lower_limits() + robot.upper_limits());
+  q(3) = 0.0;
+  const Eigen::Vector3d u =
+      ((targets[0] - incision).normalized() + (targets[1] - incision).normalized()).normalized();
+  const RigidTransform X_MT = arm.ToolPoseInM(q, arm.stage_home());
+  EXPECT_NEAR(X_MT.rotation().col(2).dot(u), 1.0, 1e-12);
+  // The tool line passes the incision (the RCM).
+  EXPECT_LT(arm.RcmError(q, arm.stage_home(), incision), 1e-12);
+  // Joint 1's drive above: z_B as near +z_M as the roll about u allows (no roll does better).
+  const double z = X_MB.rotation().col(2).z();
+  for (double roll = -3.1; roll <= 3.1; roll += 0.1) {
+    const Eigen::Matrix3d R = Eigen::AngleAxisd(roll, u).toRotationMatrix() * X_MB.rotation();
+    EXPECT_LE(R.col(2).z(), z + 1e-12);
+  }
+}
+
+TEST(Docking, ReachIsTheJointLimitedWorkspace) {
+  const RobotDescription robot = Robot();
+  const Eigen::Vector3d incision(-4 * kMm, 0.0, 0.5 * kMm);
+  const std::vector<Eigen::Vector3d> aim = {{0.0, 0.0, 3 * kMm}};
+  const CalibratedArm arm(
+      robot, Calibration::Nominal(robot, "right", DockingPose(robot, "right", incision, aim)));
+  // Tips of random in-limits joints: reachable by construction. The same tips carried 1 mm
+  // further along the tool axis at full insertion: 1 mm beyond reach.
+  std::mt19937 rng(5);
+  const JointVector lo = robot.lower_limits(), hi = robot.upper_limits();
+  std::vector<Eigen::Vector3d> inside, beyond;
+  for (int k = 0; k < 60; ++k) {
+    JointVector q;
+    for (int j = 0; j < 4; ++j) q(j) = std::uniform_real_distribution<double>(lo(j), hi(j))(rng);
+    // Away from the limits, where the IK reaches them with margin.
+    q.head<3>() = lo.head<3>() + 0.05 * (hi - lo).head<3>() + 0.9 * (q - lo).head<3>();
+    q(3) = 0.0;
+    inside.push_back(arm.ToolPoseInM(q, arm.stage_home()).translation());
+    q(2) = hi(2);
+    const RigidTransform X = arm.ToolPoseInM(q, arm.stage_home());
+    beyond.push_back(X.translation() + 1 * kMm * X.rotation().col(2));
+  }
+  const ReachReport a = CheckReach(arm, inside);
+  EXPECT_TRUE(a.all()) << a.Summary();
+  EXPECT_EQ(a.Summary(), "all 60 targets within reach");
+  const ReachReport b = CheckReach(arm, beyond);
+  EXPECT_EQ(b.reachable, 0) << b.Summary();
+  // The nearest tip to a point 1 mm past full insertion on the tool's own line is that line's
+  // end: 1 mm away.
+  EXPECT_NEAR(b.worst_miss, 1 * kMm, 1e-6);
+  EXPECT_TRUE(std::regex_search(
+      b.Summary(),
+      std::regex(R"(^60 of 60 targets out of reach; the worst 1 mm beyond the tip's reach at \[)")))
+      << b.Summary();
+}
+
+}  // namespace
+}  // namespace sclera
