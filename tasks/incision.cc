@@ -1,5 +1,7 @@
 #include "tasks/incision.h"
 
+#include "tasks/shape_fit.h"
+
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -11,23 +13,6 @@ namespace sclera {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-
-// A surface's depth at (x, y) of the grid frame A, bilinear over the four nodes about it; NaN
-// where any of them is absent or outside the grid.
-double DepthAt(const GeometricScan& scan, const GeometricSurface& s, double x, double y) {
-  const LateralGrid& g = scan.grid;
-  const double u = (x - g.x0) / g.dx, v = (y - g.y0) / g.dy;
-  if (!(u >= 0.0 && v >= 0.0 && u <= static_cast<double>(g.nx - 1) &&
-        v <= static_cast<double>(g.ny - 1))) {
-    return kNaN;
-  }
-  const std::int64_t i = std::min<std::int64_t>(static_cast<std::int64_t>(u), g.nx - 2);
-  const std::int64_t j = std::min<std::int64_t>(static_cast<std::int64_t>(v), g.ny - 2);
-  const double fu = u - static_cast<double>(i), fv = v - static_cast<double>(j);
-  const double z00 = s.z[g.Index(i, j)], z10 = s.z[g.Index(i + 1, j)], z01 = s.z[g.Index(i, j + 1)],
-               z11 = s.z[g.Index(i + 1, j + 1)];
-  return (1 - fv) * ((1 - fu) * z00 + fu * z10) + fv * ((1 - fu) * z01 + fu * z11);  // NaN spreads
-}
 
 }  // namespace
 
@@ -84,9 +69,9 @@ LimbusFit FindLimbus(const GeometricScan& scan) {
     double last_gap = kNaN, last_r = 0.0;
     for (double r = 0.5e-3;; r += step) {
       const Eigen::Vector2d q = apex + r * dir;
-      const double back = DepthAt(scan, *cp, q.x(), q.y());
+      const double back = SurfaceDepthInA(scan, *cp, q.x(), q.y());
       if (!std::isfinite(back)) break;  // out of the field (or the cornea unseen)
-      const double iris = DepthAt(scan, *ia, q.x(), q.y());
+      const double iris = SurfaceDepthInA(scan, *ia, q.x(), q.y());
       if (std::isfinite(iris)) {
         iris_seen = true;
         last_gap = iris - back;
@@ -109,25 +94,13 @@ LimbusFit FindLimbus(const GeometricScan& scan) {
               std::to_string(kRays) + " rays from the apex (at least 12 are needed)";
     return fit;
   }
-  // Circle: x² + y² + D x + E y + F = 0 by least squares (Kåsa), about the points' mean.
-  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
-  for (const Eigen::Vector2d& q : angle) mean += q;
-  mean /= static_cast<double>(angle.size());
-  Eigen::MatrixXd C(angle.size(), 3);
-  Eigen::VectorXd d(angle.size());
-  for (std::size_t k = 0; k < angle.size(); ++k) {
-    const Eigen::Vector2d q = angle[k] - mean;
-    C.row(static_cast<Eigen::Index>(k)) << q.x(), q.y(), 1.0;
-    d(static_cast<Eigen::Index>(k)) = -q.squaredNorm();
-  }
-  const Eigen::Vector3d s = C.colPivHouseholderQr().solve(d);
-  const Eigen::Vector2d centre = mean - 0.5 * s.head<2>();
-  const double r2 = 0.25 * s.head<2>().squaredNorm() - s(2);
-  if (!(r2 > 0.0)) {
+  const auto circle = FitSphere<2>(angle);
+  if (!circle) {
     fit.why = "the chamber angle's points fit no circle";
     return fit;
   }
-  fit.radius = std::sqrt(r2);
+  const Eigen::Vector2d centre = circle->first;
+  fit.radius = circle->second;
   double sum2 = 0.0;
   for (const Eigen::Vector2d& q : angle) {
     const double e = (q - centre).norm() - fit.radius;
@@ -168,8 +141,8 @@ IncisionPlacement PlaceIncision(const IncisionSpec& spec, const GeometricScan& s
   const Eigen::Vector2d dir = dir_A.head<2>().normalized();
   const double r = limbus.radius - spec.from_limbus;
   const double x = limbus.centre_A.x() + r * dir.x(), y = limbus.centre_A.y() + r * dir.y();
-  const double front = DepthAt(scan, *scan.Find("cornea_anterior"), x, y);
-  const double back = DepthAt(scan, *scan.Find("cornea_posterior"), x, y);
+  const double front = SurfaceDepthInA(scan, *scan.Find("cornea_anterior"), x, y);
+  const double back = SurfaceDepthInA(scan, *scan.Find("cornea_posterior"), x, y);
   if (!std::isfinite(front) || !std::isfinite(back)) {
     out.why = "the cornea was not seen at the incision's place";
     return out;

@@ -1,5 +1,7 @@
 #include "tasks/lens_extraction.h"
 
+#include "tasks/shape_fit.h"
+
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -11,23 +13,11 @@ namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-// The scan's surface `label` sampled at (x, y) in M: the height field's bilinear depth, taken
-// along z_A (the scans here are posed with z_A along z_M; a tilted scan is followed by its
-// own lateral position). NaN where absent or outside.
+// The scan's surface sampled at (x, y) in M: its depth along z_A at the grid point under
+// (x, y) (the scans here are posed with z_A along z_M), in M; NaN where absent or outside.
 double SurfaceDepth(const GeometricScan& scan, const GeometricSurface& s, double x, double y) {
   const Eigen::Vector3d p_A = scan.X_MA.inverse() * Eigen::Vector3d(x, y, 0.0);
-  const LateralGrid& g = scan.grid;
-  const double u = (p_A.x() - g.x0) / g.dx, v = (p_A.y() - g.y0) / g.dy;
-  if (!(u >= 0.0 && v >= 0.0 && u <= static_cast<double>(g.nx - 1) &&
-        v <= static_cast<double>(g.ny - 1))) {
-    return kNaN;
-  }
-  const std::int64_t i = std::min<std::int64_t>(static_cast<std::int64_t>(u), g.nx - 2);
-  const std::int64_t j = std::min<std::int64_t>(static_cast<std::int64_t>(v), g.ny - 2);
-  const double fu = u - static_cast<double>(i), fv = v - static_cast<double>(j);
-  const double z00 = s.z[g.Index(i, j)], z10 = s.z[g.Index(i + 1, j)], z01 = s.z[g.Index(i, j + 1)],
-               z11 = s.z[g.Index(i + 1, j + 1)];
-  const double z_A = (1 - fv) * ((1 - fu) * z00 + fu * z10) + fv * ((1 - fu) * z01 + fu * z11);
+  const double z_A = SurfaceDepthInA(scan, s, p_A.x(), p_A.y());
   return (scan.X_MA * Eigen::Vector3d(p_A.x(), p_A.y(), z_A)).z();
 }
 
@@ -62,26 +52,17 @@ CapsuleFit FitPosteriorCapsule(const GeometricScan& scan, const Eigen::Vector2d&
               " posterior capsule samples within the capsulorhexis (at least 20 are needed)";
     return fit;
   }
-  // Algebraic: |p|² + a·p + b = 0, linear in (a, b); centre −a/2, radius² = |a|²/4 − b. The
-  // points are taken about their mean for conditioning.
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (const Eigen::Vector3d& p : points) mean += p;
-  mean /= static_cast<double>(points.size());
-  Eigen::MatrixXd A(points.size(), 4);
-  Eigen::VectorXd rhs(points.size());
-  for (std::size_t k = 0; k < points.size(); ++k) {
-    const Eigen::Vector3d q = points[k] - mean;
-    A.row(static_cast<Eigen::Index>(k)) << q.x(), q.y(), q.z(), 1.0;
-    rhs(static_cast<Eigen::Index>(k)) = -q.squaredNorm();
-  }
-  const Eigen::Vector4d s = A.colPivHouseholderQr().solve(rhs);
-  Eigen::Vector3d c = -0.5 * s.head<3>();
-  double r2 = c.squaredNorm() - s(3);
-  if (!(r2 > 0.0)) {
+  // Algebraic first (FitSphere), then geometric.
+  const auto sphere = FitSphere<3>(points);
+  if (!sphere) {
     fit.why = "the posterior capsule samples fit no sphere";
     return fit;
   }
-  double R = std::sqrt(r2);
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& p : points) mean += p;
+  mean /= static_cast<double>(points.size());
+  Eigen::Vector3d c = sphere->first - mean;
+  double R = sphere->second;
   // Geometric refinement: residuals |q − c| − R, Gauss–Newton in (c, R).
   for (int iteration = 0; iteration < 10; ++iteration) {
     Eigen::MatrixXd J(points.size(), 4);
