@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <optional>
 
 #include <Eigen/Dense>
 
@@ -155,6 +156,35 @@ std::vector<SweepLayer> PlanLensSweep(const LensExtractionSpec& spec, const Geom
     if (!layer.waypoints.empty()) layers.push_back(std::move(layer));
   }
   return layers;
+}
+
+double PortFacingRoll(const CalibratedArm& arm, const JointVector& q,
+                      const Eigen::Vector3d& stage_reading, const Eigen::Vector3d& port_direction_T,
+                      const Eigen::Vector3d& toward_M) {
+  // θ4 turns the tool about its own axis, so the port's direction in M is
+  // axial + c cos θ4 + s sin θ4 (from θ4 = 0 and π/2, whichever way the chain turns it), and
+  // its alignment with `toward_M` is A cos(θ4 − θ*) + const: one maximum per turn.
+  const auto port_at = [&](double theta4) {
+    JointVector x = q;
+    x(3) = theta4;
+    return Eigen::Vector3d(arm.ToolPoseInM(x, stage_reading).rotation() * port_direction_T);
+  };
+  const Eigen::Vector3d p0 = port_at(0.0), p1 = port_at(0.5 * std::numbers::pi);
+  const Eigen::Vector3d axis = arm.ToolPoseInM(q, stage_reading).rotation().col(2);
+  const Eigen::Vector3d c = p0 - p0.dot(axis) * axis, sn = p1 - p1.dot(axis) * axis;
+  const double best = std::atan2(toward_M.dot(sn), toward_M.dot(c));
+  const double lo = arm.limits().lower(3), hi = arm.limits().upper(3);
+  // Of the turns of `best` within the limits, the one nearest the current roll; with none
+  // there (limits narrower than a turn), the better limit.
+  const double turn = 2 * std::numbers::pi;
+  std::optional<double> chosen;
+  for (double k = std::ceil((lo - best) / turn); best + k * turn <= hi; ++k) {
+    const double candidate = best + k * turn;
+    if (!chosen || std::abs(candidate - q(3)) < std::abs(*chosen - q(3))) chosen = candidate;
+  }
+  if (chosen) return *chosen;
+  const auto alignment = [&](double t) { return port_at(t).dot(toward_M); };
+  return alignment(lo) >= alignment(hi) ? lo : hi;
 }
 
 }  // namespace sclera

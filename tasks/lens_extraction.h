@@ -6,6 +6,7 @@
 #include <Eigen/Core>
 
 #include "geometry/anatomy/optical_correction.h"
+#include "geometry/kinematics/calibrated_arm.h"
 #include "tasks/task_file.h"
 
 namespace sclera {
@@ -47,5 +48,14 @@ struct SweepLayer {
                                                     const CapsuleFit& capsule,
                                                     const Eigen::Vector2d& axis_M,
                                                     double capsule_margin);
+
+/// The tool roll θ4 that turns a port (its direction in the tool frame T, e.g. the I/A tip's
+/// aspiration port) as nearly as it can toward `toward_M` — for lens extraction −z_M, away from
+/// the posterior capsule — at the arm's other joints q(0..2) and stage reading; within θ4's
+/// limits, nearest q(3) among equally good rolls. [rad]
+[[nodiscard]] double PortFacingRoll(const CalibratedArm& arm, const JointVector& q,
+                                    const Eigen::Vector3d& stage_reading,
+                                    const Eigen::Vector3d& port_direction_T,
+                                    const Eigen::Vector3d& toward_M);
 
 }  // namespace sclera

@@ -2,10 +2,13 @@
 
 #include <cmath>
 #include <functional>
+#include <numbers>
 #include <random>
 #include <regex>
 
 #include <gtest/gtest.h>
+
+#include "geometry/robot/robot_description.h"
 
 namespace sclera {
 namespace {
@@ -135,6 +138,36 @@ TEST(LensExtraction, TheSweepStaysInTheLensAndCoversEachLayer) {
         }
       }
     }
+  }
+}
+
+TEST(LensExtraction, ThePortFacesAwayFromThePosteriorCapsule) {
+  const RobotDescription robot =
+      LoadRobotDescription(std::filesystem::path(SCLERA_DATA_DIR) / "robots" / "iriss2.yaml");
+  const CalibratedArm arm(robot, Calibration::Nominal(robot, "left"));
+  const Eigen::Vector3d port_T = Eigen::Vector3d(1.0, 0.3, 0.2).normalized();
+  const Eigen::Vector3d away = -Eigen::Vector3d::UnitZ();
+  std::mt19937 rng(9);
+  const JointVector lo = robot.lower_limits(), hi = robot.upper_limits();
+  for (int k = 0; k < 20; ++k) {
+    JointVector q;
+    for (int j = 0; j < 3; ++j) q(j) = std::uniform_real_distribution<double>(lo(j), hi(j))(rng);
+    q(3) = std::uniform_real_distribution<double>(-6.0, 6.0)(rng);
+    const double roll = PortFacingRoll(arm, q, arm.stage_home(), port_T, away);
+    ASSERT_GE(roll, lo(3));
+    ASSERT_LE(roll, hi(3));
+    // No roll over a whole turn (every 0.5°) faces the port better.
+    const auto facing = [&](double t) {
+      JointVector x = q;
+      x(3) = t;
+      return (arm.ToolPoseInM(x, arm.stage_home()).rotation() * port_T).dot(away);
+    };
+    const double got = facing(roll);
+    for (double t = -std::numbers::pi; t < std::numbers::pi; t += std::numbers::pi / 360) {
+      ASSERT_LE(facing(t), got + 1e-12) << k;
+    }
+    // The turn of it nearest the current roll.
+    EXPECT_LE(std::abs(roll - q(3)), std::numbers::pi + 1e-9) << k;
   }
 }
 
