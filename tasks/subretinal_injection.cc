@@ -123,4 +123,16 @@ SubretinalGeometry PlaceSubretinalInjection(const SubretinalInjectionSpec& spec,
   return g;
 }
 
+SubretinalCriteria EvaluateSubretinalInjection(const SubretinalGeometry& geometry,
+                                               const AnatomyModel& model,
+                                               const Eigen::Vector3d& p_M_tip) {
+  SubretinalCriteria c;
+  const Eigen::Vector3d off = p_M_tip - geometry.p_M_final;
+  c.depth_error = off.dot(geometry.axis_M);
+  c.lateral_error = (off - c.depth_error * geometry.axis_M).norm();
+  c.in_retina = model.LabelAt(p_M_tip) == Tissue::kRetina;
+  c.rpe_clearance = model.SignedDistance(Tissue::kChoroid, p_M_tip).distance;
+  return c;
+}
+
 }  // namespace sclera

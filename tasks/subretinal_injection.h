@@ -1,5 +1,6 @@
 #pragma once
 
+#include <cmath>
 #include <string>
 
 #include <Eigen/Core>
@@ -35,5 +36,23 @@ struct SubretinalGeometry {
 [[nodiscard]] SubretinalGeometry PlaceSubretinalInjection(const SubretinalInjectionSpec& spec,
                                                           const AnatomyModel& model,
                                                           const Eigen::Vector3d& p_M_incision);
+
+/// The injection's success criteria (for the dry run's report), for where the
+/// tip ended: its error against the planned final point along the axis and across it, whether it
+/// lies in the retina (between the ILM and the RPE), and its clearance to the choroid (negative:
+/// it touched the RPE or went through).
+struct SubretinalCriteria {
+  double depth_error = 0.0;    ///< along the axis, tip − planned final point (+ deeper) [m]
+  double lateral_error = 0.0;  ///< across the axis [m]
+  bool in_retina = false;
+  double rpe_clearance = 0.0;  ///< the tip's signed distance to the choroid [m]
+  /// Depth error within `tolerance` (5 µm), in the retina, clear of the RPE.
+  [[nodiscard]] bool Met(double tolerance = 5e-6) const {
+    return std::abs(depth_error) <= tolerance && in_retina && rpe_clearance > 0.0;
+  }
+};
+[[nodiscard]] SubretinalCriteria EvaluateSubretinalInjection(const SubretinalGeometry& geometry,
+                                                             const AnatomyModel& model,
+                                                             const Eigen::Vector3d& p_M_tip);
 
 }  // namespace sclera

@@ -99,5 +99,30 @@ TEST(SubretinalInjection, SaysWhyWhenThereIsNoRoomOrNoRetina) {
       << b.why;
 }
 
+TEST(SubretinalInjection, TheCriteriaJudgeWhereTheTipEnded) {
+  const AnatomyModel model = TiltedRetina(0.0);
+  const Eigen::Vector3d incision(-4 * kMm, 0.0, -1 * kMm);
+  const SubretinalGeometry g = PlaceSubretinalInjection(EnFace(0.0, 0.0), model, incision);
+  ASSERT_TRUE(g.ok) << g.why;
+  // On the planned point: met, with 10 µm (along the axis) to the RPE's plane.
+  const SubretinalCriteria at = EvaluateSubretinalInjection(g, model, g.p_M_final);
+  EXPECT_TRUE(at.Met());
+  EXPECT_NEAR(at.depth_error, 0.0, 1e-12);
+  EXPECT_NEAR(at.rpe_clearance, 10 * kUm * g.axis_M.z(), 0.2 * kUm);  // the plane's normal is z
+  // 4 µm deeper along the axis: still within 5 µm; 6 µm: not.
+  EXPECT_TRUE(EvaluateSubretinalInjection(g, model, g.p_M_final + 4 * kUm * g.axis_M).Met());
+  const SubretinalCriteria deep =
+      EvaluateSubretinalInjection(g, model, g.p_M_final + 6 * kUm * g.axis_M);
+  EXPECT_FALSE(deep.Met());
+  EXPECT_NEAR(deep.depth_error, 6 * kUm, 1e-12);
+  // Through the RPE: in the choroid, no clearance.
+  const SubretinalCriteria through =
+      EvaluateSubretinalInjection(g, model, g.p_M_rpe + 20 * kUm * g.axis_M);
+  EXPECT_FALSE(through.in_retina);
+  EXPECT_LT(through.rpe_clearance, 0.0);
+  // Short of the ILM: not in the retina.
+  EXPECT_FALSE(EvaluateSubretinalInjection(g, model, g.p_M_ilm - 20 * kUm * g.axis_M).in_retina);
+}
+
 }  // namespace
 }  // namespace sclera
