@@ -22,6 +22,18 @@ double SurfaceDepth(const GeometricScan& scan, const GeometricSurface& s, double
   return (scan.X_MA * Eigen::Vector3d(p_A.x(), p_A.y(), z_A)).z();
 }
 
+// A point the sweep may visit: inside the capsulorhexis, below the lens' front (where it is
+// seen) and the margin above the fitted posterior capsule.
+bool InSweepRegion(const LensExtractionSpec& spec, const GeometricScan& scan,
+                   const GeometricSurface& front_surface, const CapsuleFit& capsule,
+                   const Eigen::Vector2d& axis_M, double capsule_margin, const Eigen::Vector3d& p) {
+  if ((p.head<2>() - axis_M).norm() > spec.capsulorhexis_radius) return false;
+  const double front = SurfaceDepth(scan, front_surface, p.x(), p.y());
+  const double back = capsule.Depth(p.x(), p.y());
+  return std::isfinite(front) && std::isfinite(back) && p.z() >= front &&
+         p.z() <= back - capsule_margin;
+}
+
 }  // namespace
 
 double CapsuleFit::Depth(double x, double y) const {
@@ -106,14 +118,8 @@ std::vector<SweepLayer> PlanLensSweep(const LensExtractionSpec& spec, const Geom
   const GeometricSurface* la = scan.Find("lens_anterior");
   if (la == nullptr || !capsule.ok) return layers;
   const double R = spec.capsulorhexis_radius, h = spec.track_spacing;
-  // A point of the sweep: inside the capsulorhexis, below the anterior surface (where it is
-  // seen) and the margin above the fitted posterior capsule.
   const auto inside = [&](const Eigen::Vector3d& p) {
-    if ((p.head<2>() - axis_M).norm() > R) return false;
-    const double front = SurfaceDepth(scan, *la, p.x(), p.y());
-    const double back = capsule.Depth(p.x(), p.y());
-    return std::isfinite(front) && std::isfinite(back) && p.z() >= front &&
-           p.z() <= back - capsule_margin;
+    return InSweepRegion(spec, scan, *la, capsule, axis_M, capsule_margin, p);
   };
   // The track candidates of one layer, in sweep order.
   const auto track = [&](double z) {
@@ -127,6 +133,14 @@ std::vector<SweepLayer> PlanLensSweep(const LensExtractionSpec& spec, const Geom
         // The arc's length per radian is hypot(r, h / 2π); near the axis that changes fast, so
         // the step is also held to a quarter radian.
         theta += std::min(h / std::hypot(r, h / (2 * std::numbers::pi)), 0.25);
+      }
+      // Closed by a ring a quarter of a spacing inside the capsulorhexis: between the last arm
+      // and the edge lies up to a spacing the arms do not reach.
+      const double ring = std::max(R - 0.25 * h, 0.0);
+      const int n = std::max(8, static_cast<int>(std::ceil(2 * std::numbers::pi * ring / h)));
+      for (int k = 0; k <= n; ++k) {
+        const double a = 2 * std::numbers::pi * k / n;
+        t.emplace_back(axis_M.x() + ring * std::cos(a), axis_M.y() + ring * std::sin(a), z);
       }
     } else {
       // Rows along x_M, h apart, alternating in direction.
@@ -156,6 +170,42 @@ std::vector<SweepLayer> PlanLensSweep(const LensExtractionSpec& spec, const Geom
     if (!layer.waypoints.empty()) layers.push_back(std::move(layer));
   }
   return layers;
+}
+
+SweepCoverage MeasureSweepCoverage(const LensExtractionSpec& spec, const GeometricScan& scan,
+                                   const CapsuleFit& capsule, const Eigen::Vector2d& axis_M,
+                                   double capsule_margin, const std::vector<SweepLayer>& layers,
+                                   double spacing) {
+  SweepCoverage c;
+  const GeometricSurface* la = scan.Find("lens_anterior");
+  if (la == nullptr || !capsule.ok) return c;
+  const double reach = std::hypot(0.5 * spec.track_spacing, 0.5 * spec.layer_thickness);
+  const double front = SurfaceDepth(scan, *la, axis_M.x(), axis_M.y());
+  const double back = capsule.Depth(axis_M.x(), axis_M.y());
+  if (!std::isfinite(front) || !std::isfinite(back)) return c;
+  const double R = spec.capsulorhexis_radius;
+  for (double z = front + 0.5 * spacing; z <= back; z += spacing) {
+    for (double y = axis_M.y() - R; y <= axis_M.y() + R; y += spacing) {
+      for (double x = axis_M.x() - R; x <= axis_M.x() + R; x += spacing) {
+        const Eigen::Vector3d q(x, y, z);
+        if (!InSweepRegion(spec, scan, *la, capsule, axis_M, capsule_margin, q)) continue;
+        ++c.samples;
+        bool swept = false;
+        for (const SweepLayer& layer : layers) {
+          if (std::abs(layer.depth - z) > reach) continue;
+          for (const Eigen::Vector3d& w : layer.waypoints) {
+            if ((w - q).squaredNorm() <= reach * reach) {
+              swept = true;
+              break;
+            }
+          }
+          if (swept) break;
+        }
+        c.swept += swept ? 1 : 0;
+      }
+    }
+  }
+  return c;
 }
 
 double PortFacingRoll(const CalibratedArm& arm, const JointVector& q,

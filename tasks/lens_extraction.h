@@ -49,6 +49,22 @@ struct SweepLayer {
                                                     const Eigen::Vector2d& axis_M,
                                                     double capsule_margin);
 
+/// How much of the lens the sweep reaches: the lens within the capsulorhexis, below its front
+/// and at least the margin above the fitted capsule (where the tip may go), sampled on a lattice
+/// of `spacing`; a sample is swept when a waypoint lies within half a track cell's diagonal,
+/// √((track_spacing/2)² + (layer_thickness/2)²), of it. The success criterion asks ≥ 95 %.
+struct SweepCoverage {
+  int samples = 0;
+  int swept = 0;
+  [[nodiscard]] double fraction() const {
+    return samples > 0 ? static_cast<double>(swept) / samples : 0.0;
+  }
+};
+[[nodiscard]] SweepCoverage MeasureSweepCoverage(
+    const LensExtractionSpec& spec, const GeometricScan& scan, const CapsuleFit& capsule,
+    const Eigen::Vector2d& axis_M, double capsule_margin, const std::vector<SweepLayer>& layers,
+    double spacing = 50e-6);
+
 /// The tool roll θ4 that turns a port (its direction in the tool frame T, e.g. the I/A tip's
 /// aspiration port) as nearly as it can toward `toward_M` — for lens extraction −z_M, away from
 /// the posterior capsule — at the arm's other joints q(0..2) and stage reading; within θ4's

@@ -5,6 +5,7 @@
 #include <numbers>
 #include <random>
 #include <regex>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -138,6 +139,34 @@ TEST(LensExtraction, TheSweepStaysInTheLensAndCoversEachLayer) {
         }
       }
     }
+  }
+}
+
+TEST(LensExtraction, TheSweepCoversTheReachableLens) {
+  const Lens lens;
+  const CapsuleFit fit = FitPosteriorCapsule(lens.scan, Eigen::Vector2d::Zero(), 2.5 * kMm);
+  ASSERT_TRUE(fit.ok);
+  for (const SweepPattern pattern : {SweepPattern::kSpiral, SweepPattern::kRaster}) {
+    LensExtractionSpec spec;
+    spec.capsulorhexis_radius = 2.5 * kMm;
+    spec.pattern = pattern;
+    spec.layer_thickness = 0.25 * kMm;
+    spec.track_spacing = 0.3 * kMm;
+    std::vector<SweepLayer> layers =
+        PlanLensSweep(spec, lens.scan, fit, Eigen::Vector2d::Zero(), 0.2 * kMm);
+    const SweepCoverage all = MeasureSweepCoverage(spec, lens.scan, fit, Eigen::Vector2d::Zero(),
+                                                   0.2 * kMm, layers, 0.1 * kMm);
+    ASSERT_GT(all.samples, 10000);
+    EXPECT_GE(all.fraction(), 0.95)
+        << ToString(pattern) << ": " << all.swept << " of " << all.samples;
+    RecordProperty(std::string(ToString(pattern)) + "_coverage", std::to_string(all.fraction()));
+    // Without a middle layer the samples about it (a layer's thickness of a lens about 4 mm
+    // thick) are not reached: the fraction falls by about a sixteenth.
+    layers.erase(layers.begin() + 7);
+    const SweepCoverage gap = MeasureSweepCoverage(spec, lens.scan, fit, Eigen::Vector2d::Zero(),
+                                                   0.2 * kMm, layers, 0.1 * kMm);
+    EXPECT_EQ(gap.samples, all.samples);
+    EXPECT_LT(gap.fraction(), all.fraction() - 0.03) << ToString(pattern);
   }
 }
 
