@@ -85,16 +85,22 @@ TEST(LensExtraction, TooFewCapsuleSamplesSayHowMany) {
       << fit.why;
 }
 
+// The sweep of the tests: a 2.5 mm capsulorhexis, 0.25 mm layers, 0.3 mm tracks.
+LensExtractionSpec Sweep(SweepPattern pattern) {
+  LensExtractionSpec spec;
+  spec.capsulorhexis_radius = 2.5 * kMm;
+  spec.pattern = pattern;
+  spec.layer_thickness = 0.25 * kMm;
+  spec.track_spacing = 0.3 * kMm;
+  return spec;
+}
+
 TEST(LensExtraction, TheSweepStaysInTheLensAndCoversEachLayer) {
   const Lens lens;
   const CapsuleFit fit = FitPosteriorCapsule(lens.scan, Eigen::Vector2d::Zero(), 2.5 * kMm);
   ASSERT_TRUE(fit.ok);
   for (const SweepPattern pattern : {SweepPattern::kSpiral, SweepPattern::kRaster}) {
-    LensExtractionSpec spec;
-    spec.capsulorhexis_radius = 2.5 * kMm;
-    spec.pattern = pattern;
-    spec.layer_thickness = 0.25 * kMm;
-    spec.track_spacing = 0.3 * kMm;
+    const LensExtractionSpec spec = Sweep(pattern);
     const double margin = 0.2 * kMm;
     const std::vector<SweepLayer> layers =
         PlanLensSweep(spec, lens.scan, fit, Eigen::Vector2d::Zero(), margin);
@@ -147,11 +153,7 @@ TEST(LensExtraction, TheSweepCoversTheReachableLens) {
   const CapsuleFit fit = FitPosteriorCapsule(lens.scan, Eigen::Vector2d::Zero(), 2.5 * kMm);
   ASSERT_TRUE(fit.ok);
   for (const SweepPattern pattern : {SweepPattern::kSpiral, SweepPattern::kRaster}) {
-    LensExtractionSpec spec;
-    spec.capsulorhexis_radius = 2.5 * kMm;
-    spec.pattern = pattern;
-    spec.layer_thickness = 0.25 * kMm;
-    spec.track_spacing = 0.3 * kMm;
+    const LensExtractionSpec spec = Sweep(pattern);
     std::vector<SweepLayer> layers =
         PlanLensSweep(spec, lens.scan, fit, Eigen::Vector2d::Zero(), 0.2 * kMm);
     const SweepCoverage all = MeasureSweepCoverage(spec, lens.scan, fit, Eigen::Vector2d::Zero(),
