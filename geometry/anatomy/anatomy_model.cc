@@ -47,14 +47,10 @@ class LabelTree : public octomap::OcTree {
 
 struct AnatomyModel::Piece {
   Tissue label = Tissue::kUnknown;
-  bool has_top = false, has_bottom = false;
   bool outside = false;                    // the region beyond what the scan observed laterally
   std::vector<float> raw_top, raw_bottom;  // per node; NaN: piece absent there
   std::vector<bool> present;
   HeightSlab solid;  // the piece as a solid (absent nodes' depths filled from the present ones)
-  // Bounding box in A of the piece where present (for quick lower bounds).
-  Eigen::Vector3d box_min = Eigen::Vector3d::Constant(-kInf);
-  Eigen::Vector3d box_max = Eigen::Vector3d::Constant(kInf);
 };
 
 AnatomyModel::AnatomyModel(const GeometricScan& scan, EyeKind kind, const AnatomyOptions& options)
@@ -289,8 +285,6 @@ void AnatomyModel::BuildPieces() {
   for (std::size_t k = 0; k < n_pieces; ++k) {
     Piece piece;
     piece.label = specs[k].label;
-    piece.has_top = specs[k].top;
-    piece.has_bottom = specs[k].bottom;
     piece.present.assign(n_nodes, false);
     bool any = false;
     for (std::int64_t n = 0; n < n_nodes; ++n) {
@@ -298,10 +292,8 @@ void AnatomyModel::BuildPieces() {
       any = any || piece.present[n];
     }
     if (!any) continue;
-    piece.solid = HeightSlab(grid, piece.present, piece.has_top ? tops[k] : std::vector<float>{},
-                             piece.has_bottom ? bottoms[k] : std::vector<float>{}, slab_options);
-    piece.box_min = piece.solid.box_min();
-    piece.box_max = piece.solid.box_max();
+    piece.solid = HeightSlab(grid, piece.present, specs[k].top ? tops[k] : std::vector<float>{},
+                             specs[k].bottom ? bottoms[k] : std::vector<float>{}, slab_options);
     piece.raw_top = std::move(tops[k]);
     piece.raw_bottom = std::move(bottoms[k]);
     pieces_.push_back(std::move(piece));
@@ -357,7 +349,9 @@ LabelDistance AnatomyModel::SignedDistance(Tissue label, const Eigen::Vector3d& 
   out.distance = kInf;
   for (int k : pieces_of_[static_cast<int>(label)]) {
     const Piece& piece = pieces_[k];
-    if (!piece.outside && BoxDistance(p_A, piece.box_min, piece.box_max) >= out.distance) continue;
+    if (!piece.outside &&
+        BoxDistance(p_A, piece.solid.box_min(), piece.solid.box_max()) >= out.distance)
+      continue;
     Eigen::Vector3d g;
     const double d = piece.solid.SignedDistance(
         p_A, &g,
@@ -388,7 +382,9 @@ double AnatomyModel::MarginDistance(const Eigen::Vector3d& p_M, TissueSet labels
     const Piece& piece = pieces_[k];
     if (!labels.contains(piece.label)) continue;
     const double margin = options_.margins[static_cast<int>(piece.label)];
-    if (!piece.outside && BoxDistance(p_A, piece.box_min, piece.box_max) - margin >= best) continue;
+    if (!piece.outside &&
+        BoxDistance(p_A, piece.solid.box_min(), piece.solid.box_max()) - margin >= best)
+      continue;
     Eigen::Vector3d g;
     // Exact near the margin; farther out (where only the value is asked for) it may stop within
     // a tenth of the excess, which the searches' √3 Lipschitz steps absorb. With the gradient
@@ -526,7 +522,7 @@ void AnatomyModel::BuildOctree() {
     for (std::size_t k = 0; k + 1 < pieces_.size(); ++k) {
       if (!(candidates & (1u << k))) continue;
       const Piece& piece = pieces_[k];
-      if (piece.box_max.z() < z0 || piece.box_min.z() > z1) continue;
+      if (piece.solid.box_max().z() < z0 || piece.solid.box_min().z() > z1) continue;
       bool overlap = false, cover = !beyond;
       for (std::int64_t j = j0; j <= j1 && (cover || !overlap); ++j) {
         for (std::int64_t i = i0; i <= i1; ++i) {

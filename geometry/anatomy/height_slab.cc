@@ -427,14 +427,18 @@ double HeightSlab::Bottom(double x, double y, Eigen::Vector2d* gradient) const {
   return bottom_.Sample(x, y, gradient);
 }
 
-bool HeightSlab::Contains(const Eigen::Vector3d& p_A) const {
-  const double u = (p_A.x() - grid_.x0) / grid_.dx, v = (p_A.y() - grid_.y0) / grid_.dy;
-  bool in = options_.beyond_present;
-  if (u > -0.5 && v > -0.5 && u < static_cast<double>(grid_.nx) - 0.5 &&
-      v < static_cast<double>(grid_.ny) - 0.5) {
-    in = PresentAt(std::llround(u), std::llround(v));
+bool HeightSlab::ColumnPresent(double x, double y) const {
+  const double u = (x - grid_.x0) / grid_.dx, v = (y - grid_.y0) / grid_.dy;
+  if (!(u > -0.5 && v > -0.5 && u < static_cast<double>(grid_.nx) - 0.5 &&
+        v < static_cast<double>(grid_.ny) - 0.5)) {
+    return options_.beyond_present;
   }
-  return in && p_A.z() >= Top(p_A.x(), p_A.y()) && p_A.z() <= Bottom(p_A.x(), p_A.y());
+  return PresentAt(std::llround(u), std::llround(v));
+}
+
+bool HeightSlab::Contains(const Eigen::Vector3d& p_A) const {
+  return ColumnPresent(p_A.x(), p_A.y()) && p_A.z() >= Top(p_A.x(), p_A.y()) &&
+         p_A.z() <= Bottom(p_A.x(), p_A.y());
 }
 
 double HeightSlab::Bound2(int level, std::int64_t i, std::int64_t j, const Eigen::Vector3d& p,
@@ -561,15 +565,6 @@ double HeightSlab::SignedDistance(const Eigen::Vector3d& p_A, Eigen::Vector3d* g
     wall(in[1][0], in[1][1], {xm, ym}, {xb, ym}, {0.0, 1.0});
   };
 
-  // Whether the column at (x, y) is present (its nearest node's).
-  const auto column_present = [&](double x, double y) {
-    const double u = (x - grid_.x0) / grid_.dx, v = (y - grid_.y0) / grid_.dy;
-    if (!(u > -0.5 && v > -0.5 && u < static_cast<double>(grid_.nx) - 0.5 &&
-          v < static_cast<double>(grid_.ny) - 0.5)) {
-      return options_.beyond_present;
-    }
-    return PresentAt(std::llround(u), std::llround(v));
-  };
   // A descent over a face's field from `start`: its foot is a candidate where it lies over the
   // present squares (elsewhere the field is fill, nothing of the solid).
   const auto descend = [&](Part kind, const Eigen::Vector2d& start, int iterations) {
@@ -577,7 +572,7 @@ double HeightSlab::SignedDistance(const Eigen::Vector3d& p_A, Eigen::Vector3d* g
     Eigen::Vector2d q = start, g;
     double h = field.Sample(q.x(), q.y(), &g);
     const double d2 = DescendOnField(field, p_A, &q, &h, &g, iterations);
-    if (column_present(q.x(), q.y())) consider(d2, Eigen::Vector3d(q.x(), q.y(), h), kind);
+    if (ColumnPresent(q.x(), q.y())) consider(d2, Eigen::Vector3d(q.x(), q.y(), h), kind);
   };
   // The first candidates. Outside, the nearest point of the nearest present node's column;
   // inside, the nearest absent node's square at p's depth (a point of the complement: the
@@ -607,7 +602,7 @@ double HeightSlab::SignedDistance(const Eigen::Vector3d& p_A, Eigen::Vector3d* g
   }
   // The descents from the vertical feet, where p's column is present (on a smooth face they end
   // at the nearest point, which the search then only confirms).
-  if (column_present(p_A.x(), p_A.y())) {
+  if (ColumnPresent(p_A.x(), p_A.y())) {
     // The vertically nearer face only: the search rules out the other.
     const double to_top = has_top_ ? std::abs(p_A.z() - Top(p_A.x(), p_A.y())) : kInf;
     const double to_bottom = has_bottom_ ? std::abs(p_A.z() - Bottom(p_A.x(), p_A.y())) : kInf;

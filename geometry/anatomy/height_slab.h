@@ -97,6 +97,9 @@ class HeightSlab {
   };
   void BuildPlanes(int level);
   [[nodiscard]] bool PresentAt(std::int64_t i, std::int64_t j) const;
+  // Whether the column at (x, y) is present: its nearest node's (beyond the grid,
+  // options_.beyond_present).
+  [[nodiscard]] bool ColumnPresent(double x, double y) const;
   // A lower bound of the squared distance from p to the boundary within a pyramid node; once
   // it is known to be at least reach2, possibly less than the full bound.
   [[nodiscard]] double Bound2(int level, std::int64_t i, std::int64_t j, const Eigen::Vector3d& p,

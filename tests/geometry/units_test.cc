@@ -40,7 +40,8 @@ TEST(Units, ConvertsToSi) {
   EXPECT_DOUBLE_EQ(ParseQuantityAs("30 mL/min", dim::kVolumeFlow), 30e-6 / 60.0);
   EXPECT_DOUBLE_EQ(ParseQuantityAs("5 uL/s", dim::kVolumeFlow), 5e-9);
   EXPECT_DOUBLE_EQ(ParseQuantityAs("1000 mm^3", dim::kVolume), 1e-6);
-  EXPECT_DOUBLE_EQ(ParseQuantityAs("1 ml", dim::kVolume), ParseQuantityAs("1000 mm^3", dim::kVolume));
+  EXPECT_DOUBLE_EQ(ParseQuantityAs("1 ml", dim::kVolume),
+                   ParseQuantityAs("1000 mm^3", dim::kVolume));
 }
 
 TEST(Units, WrongDimensionNamesWhatWasExpected) {
