@@ -3,6 +3,7 @@ sclera_test(anatomy_tests
   SOURCES
     anatomy/anatomy_eye_test.cc
     anatomy/anatomy_model_test.cc
+    support/synthetic_scan.cc
     anatomy/collision_test.cc
     anatomy/height_slab_test.cc
     anatomy/optical_correction_test.cc

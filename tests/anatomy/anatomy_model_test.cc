@@ -8,34 +8,14 @@
 #include <octomap/OcTree.h>
 
 #include "geometry/oct/segmentation.h"
+#include "tests/support/synthetic_scan.h"
 
 namespace sclera {
 namespace {
 
 constexpr double kMm = 1e-3, kUm = 1e-6;
 
-using SurfaceFn = std::function<double(double x, double y)>;  // z_A, NaN where absent
-
-// A scan with the given surfaces over a grid in frame A = M (identity pose unless given).
-GeometricScan MakeScan(const std::vector<std::pair<std::string, SurfaceFn>>& surfaces,
-                       const LateralGrid& grid, double bottom,
-                       const RigidTransform& X_MA = RigidTransform::Identity()) {
-  GeometricScan scan;
-  scan.X_MA = X_MA;
-  scan.grid = grid;
-  scan.in_view.assign(grid.size(), true);
-  scan.bottom.assign(grid.size(), static_cast<float>(bottom));
-  for (const auto& [label, fn] : surfaces) {
-    GeometricSurface s{label, std::vector<float>(grid.size())};
-    for (std::int64_t j = 0; j < grid.ny; ++j) {
-      for (std::int64_t i = 0; i < grid.nx; ++i) {
-        s.z[grid.Index(i, j)] = static_cast<float>(fn(grid.X(i), grid.Y(j)));
-      }
-    }
-    scan.surfaces.push_back(std::move(s));
-  }
-  return scan;
-}
+using test::MakeScan;
 
 // 3 mm × 2.5 mm at 25 µm, centred on the origin.
 const LateralGrid kGrid{121, 101, -1.5 * kMm, -1.25 * kMm, 25 * kUm, 25 * kUm};

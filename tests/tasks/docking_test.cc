@@ -6,15 +6,14 @@
 #include <gtest/gtest.h>
 
 #include "geometry/robot/robot_description.h"
+#include "tests/support/test_data.h"
 
 namespace sclera {
 namespace {
 
 constexpr double kMm = 1e-3;
 
-RobotDescription Robot() {
-  return LoadRobotDescription(std::filesystem::path(SCLERA_DATA_DIR) / "robots" / "iriss2.yaml");
-}
+RobotDescription Robot() { return LoadRobotDescription(test::Iriss2RobotFile()); }
 
 TEST(Docking, TheMiddleOfTheJointsPointsAtTheTargets) {
   const RobotDescription robot = Robot();

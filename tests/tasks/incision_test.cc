@@ -6,6 +6,8 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/support/synthetic_scan.h"
+
 namespace sclera {
 namespace {
 
@@ -26,24 +28,16 @@ struct Chamber {
   static double IrisLine(double r) { return 3.4 * kMm - 0.12 * (r - 2.5 * kMm); }
   GeometricScan scan;
   Chamber() {
-    scan.grid = LateralGrid{281, 281, -7 * kMm, -7 * kMm, 50 * kUm, 50 * kUm};
-    scan.in_view.assign(scan.grid.size(), true);
-    scan.bottom.assign(scan.grid.size(), static_cast<float>(6 * kMm));
-    GeometricSurface ca{"cornea_anterior", std::vector<float>(scan.grid.size())};
-    GeometricSurface cp{"cornea_posterior", std::vector<float>(scan.grid.size())};
-    GeometricSurface ia{"iris_anterior", std::vector<float>(scan.grid.size())};
-    for (std::int64_t j = 0; j < scan.grid.ny; ++j) {
-      for (std::int64_t i = 0; i < scan.grid.nx; ++i) {
-        const std::int64_t n = scan.grid.Index(i, j);
-        const double r = std::hypot(scan.grid.X(i) - apex.x(), scan.grid.Y(j) - apex.y());
-        ca.z[n] = static_cast<float>(Front(r));
-        cp.z[n] = static_cast<float>(Back(r));
-        ia.z[n] = r >= 2.5 * kMm && IrisLine(r) >= Back(r) + 30 * kUm
-                      ? static_cast<float>(IrisLine(r))
-                      : NAN;
-      }
-    }
-    scan.surfaces = {ca, cp, ia};
+    const auto r = [this](double x, double y) { return std::hypot(x - apex.x(), y - apex.y()); };
+    scan = test::MakeScan(
+        {{"cornea_anterior", [&](double x, double y) { return Front(r(x, y)); }},
+         {"cornea_posterior", [&](double x, double y) { return Back(r(x, y)); }},
+         {"iris_anterior",
+          [&](double x, double y) {
+            const double q = r(x, y);
+            return q >= 2.5 * kMm && IrisLine(q) >= Back(q) + 30 * kUm ? IrisLine(q) : NAN;
+          }}},
+        LateralGrid{281, 281, -7 * kMm, -7 * kMm, 50 * kUm, 50 * kUm}, 6 * kMm);
   }
   // Where the iris comes within `gap` of the cornea's back (bisection on the analytic surfaces).
   static double Meet(double gap) {

@@ -10,6 +10,8 @@
 #include <gtest/gtest.h>
 
 #include "geometry/robot/robot_description.h"
+#include "tests/support/synthetic_scan.h"
+#include "tests/support/test_data.h"
 
 namespace sclera {
 namespace {
@@ -24,27 +26,20 @@ struct Lens {
   double R = 6 * kMm;
   GeometricScan scan;
   Lens(const std::function<bool(double, double)>& hide = nullptr, double noise = 0.0) {
-    scan.grid = LateralGrid{141, 141, -3.5 * kMm, -3.5 * kMm, 50 * kUm, 50 * kUm};
-    scan.in_view.assign(scan.grid.size(), true);
-    scan.bottom.assign(scan.grid.size(), static_cast<float>(9 * kMm));
-    GeometricSurface la{"lens_anterior", std::vector<float>(scan.grid.size())};
-    GeometricSurface lp{"lens_posterior", std::vector<float>(scan.grid.size())};
     std::mt19937 rng(3);
     std::normal_distribution<double> n(0.0, noise);
-    for (std::int64_t j = 0; j < scan.grid.ny; ++j) {
-      for (std::int64_t i = 0; i < scan.grid.nx; ++i) {
-        const double x = scan.grid.X(i), y = scan.grid.Y(j);
-        const std::int64_t k = scan.grid.Index(i, j);
-        la.z[k] =
-            static_cast<float>(3 * kMm + 10 * kMm - std::sqrt(100 * kMm * kMm - x * x - y * y));
-        const double r2 = (x - c.x()) * (x - c.x()) + (y - c.y()) * (y - c.y());
-        lp.z[k] =
-            (hide && hide(x, y)) || r2 > R * R
-                ? NAN
-                : static_cast<float>(c.z() + std::sqrt(R * R - r2) + (noise > 0 ? n(rng) : 0.0));
-      }
-    }
-    scan.surfaces = {la, lp};
+    scan =
+        test::MakeScan({{"lens_anterior",
+                         [](double x, double y) {
+                           return 3 * kMm + 10 * kMm - std::sqrt(100 * kMm * kMm - x * x - y * y);
+                         }},
+                        {"lens_posterior",
+                         [&](double x, double y) {
+                           const double r2 = (x - c.x()) * (x - c.x()) + (y - c.y()) * (y - c.y());
+                           if ((hide && hide(x, y)) || r2 > R * R) return static_cast<double>(NAN);
+                           return c.z() + std::sqrt(R * R - r2) + (noise > 0 ? n(rng) : 0.0);
+                         }}},
+                       LateralGrid{141, 141, -3.5 * kMm, -3.5 * kMm, 50 * kUm, 50 * kUm}, 9 * kMm);
   }
 };
 
@@ -173,8 +168,7 @@ TEST(LensExtraction, TheSweepCoversTheReachableLens) {
 }
 
 TEST(LensExtraction, ThePortFacesAwayFromThePosteriorCapsule) {
-  const RobotDescription robot =
-      LoadRobotDescription(std::filesystem::path(SCLERA_DATA_DIR) / "robots" / "iriss2.yaml");
+  const RobotDescription robot = LoadRobotDescription(test::Iriss2RobotFile());
   const CalibratedArm arm(robot, Calibration::Nominal(robot, "left"));
   const Eigen::Vector3d port_T = Eigen::Vector3d(1.0, 0.3, 0.2).normalized();
   const Eigen::Vector3d away = -Eigen::Vector3d::UnitZ();

@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/support/synthetic_scan.h"
+
 namespace sclera {
 namespace {
 
@@ -13,20 +15,10 @@ constexpr double kMm = 1e-3, kUm = 1e-6;
 // A posterior scan of a retina whose ILM is the plane z = 1 mm + slope·x and whose RPE lies
 // 0.25 mm deeper (frame A = M), over 3 mm × 2.5 mm at 25 µm.
 AnatomyModel TiltedRetina(double slope) {
-  GeometricScan scan;
-  scan.grid = LateralGrid{121, 101, -1.5 * kMm, -1.25 * kMm, 25 * kUm, 25 * kUm};
-  scan.in_view.assign(scan.grid.size(), true);
-  scan.bottom.assign(scan.grid.size(), static_cast<float>(2.4 * kMm));
-  GeometricSurface ilm{"ilm", std::vector<float>(scan.grid.size())};
-  GeometricSurface rpe{"rpe", std::vector<float>(scan.grid.size())};
-  for (std::int64_t j = 0; j < scan.grid.ny; ++j) {
-    for (std::int64_t i = 0; i < scan.grid.nx; ++i) {
-      const double z = 1 * kMm + slope * scan.grid.X(i);
-      ilm.z[scan.grid.Index(i, j)] = static_cast<float>(z);
-      rpe.z[scan.grid.Index(i, j)] = static_cast<float>(z + 0.25 * kMm);
-    }
-  }
-  scan.surfaces = {ilm, rpe};
+  const auto ilm = [slope](double x, double) { return 1 * kMm + slope * x; };
+  const GeometricScan scan = test::MakeScan(
+      {{"ilm", ilm}, {"rpe", [&](double x, double y) { return ilm(x, y) + 0.25 * kMm; }}},
+      LateralGrid{121, 101, -1.5 * kMm, -1.25 * kMm, 25 * kUm, 25 * kUm}, 2.4 * kMm);
   AnatomyOptions options;
   options.build_octree = false;
   return AnatomyModel(scan, EyeKind::kPosterior, options);

@@ -10,12 +10,13 @@
 #include <gtest/gtest.h>
 
 #include "geometry/io/yaml_reader.h"
+#include "tests/support/test_data.h"
 
 namespace sclera {
 namespace {
 
 constexpr double kMm = 1e-3, kUm = 1e-6, kDeg = std::numbers::pi / 180.0;
-const std::filesystem::path kTasks = std::filesystem::path(SCLERA_DATA_DIR) / "tasks";
+const std::filesystem::path kTasks = test::DataDir() / "tasks";
 
 std::string Read(const std::filesystem::path& file) {
   std::ifstream in(file);
