@@ -2,6 +2,7 @@
 # will join them. Over sclera::geometry only: engine → tasks → geometry.
 add_library(sclera_tasks
   docking.cc
+  globe.cc
   incision.cc
   lens_extraction.cc
   subretinal_injection.cc
@@ -11,4 +12,4 @@ add_library(sclera::tasks ALIAS sclera_tasks)
 target_include_directories(sclera_tasks PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(sclera_tasks
   PUBLIC sclera::geometry
-  PRIVATE sclera_warnings)
+  PRIVATE fmt::fmt sclera_warnings)

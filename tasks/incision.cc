@@ -1,5 +1,6 @@
 #include "tasks/incision.h"
 
+#include "tasks/globe.h"
 #include "tasks/shape_fit.h"
 
 #include <cmath>
@@ -120,12 +121,15 @@ IncisionPlacement PlaceIncision(const IncisionSpec& spec, const GeometricScan& s
     out.ok = true;
     return out;
   }
+  if (spec.site == IncisionSite::kParsPlana && kind == EyeKind::kPosterior) {
+    return PlaceParsPlanaIncision(spec, FitGlobe(scan));
+  }
   if (spec.site == IncisionSite::kParsPlana || kind != EyeKind::kAnterior) {
-    out.why = std::string("a ") + std::string(ToString(spec.site)) +
-              " incision is placed from the limbus, which " +
-              (kind == EyeKind::kAnterior ? "places only corneal (limbus) incisions here"
-                                          : "a posterior scan does not show") +
-              ": give the incision as a point (site: point)";
+    out.why = std::string("a ") + std::string(ToString(spec.site)) + " incision is placed " +
+              (kind == EyeKind::kAnterior
+                   ? "on a posterior scan's globe; an anterior scan places limbus incisions"
+                   : "from the limbus, which a posterior scan does not show; use pars_plana") +
+              " or give the incision as a point (site: point)";
     return out;
   }
   const LimbusFit limbus = FindLimbus(scan);

@@ -37,8 +37,9 @@ struct IncisionPlacement {
 
 /// The task's incision in M: an explicit point; or at the limbus (anterior scans): at
 /// `azimuth` about the limbus' centre, `from_limbus` inside it, mid-way through the cornea
-/// there. A pars plana incision needs the limbus, which a posterior scan does not show: not ok,
-/// saying so (give the incision as a point).
+/// there; or at the pars plana (posterior scans): on the globe fitted to the retina
+/// (PlaceParsPlanaIncision, tasks/globe.h). Not ok, saying why, for a site the scan's kind
+/// cannot place or a scan that shows too little.
 [[nodiscard]] IncisionPlacement PlaceIncision(const IncisionSpec& spec, const GeometricScan& scan,
                                               EyeKind kind);
 

@@ -65,44 +65,18 @@ CapsuleFit FitPosteriorCapsule(const GeometricScan& scan, const Eigen::Vector2d&
               " posterior capsule samples within the capsulorhexis (at least 20 are needed)";
     return fit;
   }
-  // Algebraic first (FitSphere), then geometric.
-  const auto sphere = FitSphere<3>(points);
+  const std::optional<SphereFit> sphere = FitSphereGeometric(points);
   if (!sphere) {
     fit.why = "the posterior capsule samples fit no sphere";
     return fit;
   }
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (const Eigen::Vector3d& p : points) mean += p;
-  mean /= static_cast<double>(points.size());
-  Eigen::Vector3d c = sphere->first - mean;
-  double R = sphere->second;
-  // Geometric refinement: residuals |q − c| − R, Gauss–Newton in (c, R).
-  for (int iteration = 0; iteration < 10; ++iteration) {
-    Eigen::MatrixXd J(points.size(), 4);
-    Eigen::VectorXd e(points.size());
-    for (std::size_t k = 0; k < points.size(); ++k) {
-      const Eigen::Vector3d d = points[k] - mean - c;
-      const double len = d.norm();
-      e(static_cast<Eigen::Index>(k)) = len - R;
-      J.row(static_cast<Eigen::Index>(k)) << -d.x() / len, -d.y() / len, -d.z() / len, -1.0;
-    }
-    const Eigen::Vector4d step = J.colPivHouseholderQr().solve(-e);
-    c += step.head<3>();
-    R += step(3);
-    if (step.norm() < 1e-12) break;
-  }
-  fit.centre_M = c + mean;
-  fit.radius = R;
+  fit.centre_M = sphere->centre;
+  fit.radius = sphere->radius;
+  fit.rms_residual = sphere->rms_residual;
+  fit.max_residual = sphere->max_residual;
   // A posterior capsule bulges backward: the samples lie on the sphere's deeper half.
-  double sum2 = 0.0;
   int deeper = 0;
-  for (const Eigen::Vector3d& p : points) {
-    const double e = (p - fit.centre_M).norm() - R;
-    sum2 += e * e;
-    fit.max_residual = std::max(fit.max_residual, std::abs(e));
-    deeper += p.z() > fit.centre_M.z() ? 1 : 0;
-  }
-  fit.rms_residual = std::sqrt(sum2 / static_cast<double>(points.size()));
+  for (const Eigen::Vector3d& p : points) deeper += p.z() > fit.centre_M.z() ? 1 : 0;
   if (deeper * 10 < fit.samples * 9) {
     fit.why = "the fitted sphere's centre is not in front of the posterior capsule (not a bowl)";
     return fit;

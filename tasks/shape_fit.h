@@ -38,6 +38,50 @@ template <int N>
   return std::make_pair(Vector(mean - 0.5 * a), std::sqrt(r2));
 }
 
+/// A sphere fitted to points in the geometric sense: FitSphere's algebraic fit refined by
+/// Gauss–Newton on the residuals |p − c| − R, with the residuals' RMS and largest magnitude.
+struct SphereFit {
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  double radius = 0.0;
+  double rms_residual = 0.0;
+  double max_residual = 0.0;
+};
+[[nodiscard]] inline std::optional<SphereFit> FitSphereGeometric(
+    const std::vector<Eigen::Vector3d>& points) {
+  const auto sphere = FitSphere<3>(points);
+  if (!sphere) return std::nullopt;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& p : points) mean += p;
+  mean /= static_cast<double>(points.size());
+  Eigen::Vector3d c = sphere->first - mean;
+  double R = sphere->second;
+  for (int iteration = 0; iteration < 10; ++iteration) {
+    Eigen::MatrixXd J(points.size(), 4);
+    Eigen::VectorXd e(points.size());
+    for (std::size_t k = 0; k < points.size(); ++k) {
+      const Eigen::Vector3d d = points[k] - mean - c;
+      const double len = d.norm();
+      e(static_cast<Eigen::Index>(k)) = len - R;
+      J.row(static_cast<Eigen::Index>(k)) << -d.x() / len, -d.y() / len, -d.z() / len, -1.0;
+    }
+    const Eigen::Vector4d step = J.colPivHouseholderQr().solve(-e);
+    c += step.head<3>();
+    R += step(3);
+    if (step.norm() < 1e-12) break;
+  }
+  SphereFit fit;
+  fit.centre = c + mean;
+  fit.radius = R;
+  double sum2 = 0.0;
+  for (const Eigen::Vector3d& p : points) {
+    const double e = (p - fit.centre).norm() - R;
+    sum2 += e * e;
+    fit.max_residual = std::max(fit.max_residual, std::abs(e));
+  }
+  fit.rms_residual = std::sqrt(sum2 / static_cast<double>(points.size()));
+  return fit;
+}
+
 /// A surface's depth at (x, y) of the scan's grid frame A, bilinear over the four nodes about it;
 /// NaN where any of them is absent, or outside the grid.
 [[nodiscard]] inline double SurfaceDepthInA(const GeometricScan& scan, const GeometricSurface& s,

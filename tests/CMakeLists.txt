@@ -46,6 +46,6 @@ include(${CMAKE_CURRENT_SOURCE_DIR}/calibration.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/planning.cmake OPTIONAL)
 
 sclera_test(tasks_tests
-  SOURCES tasks/docking_test.cc tasks/incision_test.cc tasks/lens_extraction_test.cc
+  SOURCES tasks/docking_test.cc tasks/globe_test.cc tasks/incision_test.cc tasks/lens_extraction_test.cc
     tasks/subretinal_injection_test.cc tasks/task_file_test.cc support/synthetic_scan.cc
   LIBS sclera::tasks)

@@ -158,11 +158,9 @@ void AnatomyModel::BuildPieces() {
              {Tissue::kCapsule, true, true}, {Tissue::kVitreous, true, true},
              {Tissue::kUnknown, true, false}};
   } else {
-    specs = {{Tissue::kUnknown, false, true},
-             {Tissue::kVitreous, true, true},
-             {Tissue::kRetina, true, true},
-             {Tissue::kChoroid, true, true},
-             {Tissue::kUnknown, true, false}};
+    specs = {{Tissue::kUnknown, false, true}, {Tissue::kLens, true, true},
+             {Tissue::kVitreous, true, true}, {Tissue::kRetina, true, true},
+             {Tissue::kChoroid, true, true},  {Tissue::kUnknown, true, false}};
   }
   const std::size_t n_pieces = specs.size();
   std::vector<std::vector<float>> tops(n_pieces, std::vector<float>(n_nodes, kNaNf));
@@ -222,32 +220,41 @@ void AnatomyModel::BuildPieces() {
       set(8, n, unknown_from, kInff);
     }
   } else {
-    const auto *ilm = surface("ilm"), *rpe = surface("rpe");
+    const auto *ilm = surface("ilm"), *rpe = surface("rpe"), *window = surface("window_top"),
+               *lens = surface("lens_posterior");
     for (std::int64_t n = 0; n < n_nodes; ++n) {
       if (!scan_.in_view[n]) continue;
       observed[n] = true;
       const float I = value(ilm, n), R = value(rpe, n), bottom = scan_.bottom[n];
-      set(0, n, -kInff, 0.0f);
-      float unknown_from = 0.0f;
-      if (std::isfinite(I) && I > 0.0f) {
-        set(1, n, 0.0f, I);
+      // The view of the vitreous begins at the window's top (z_A = 0), or at a prior's
+      // window_top; a prior's lens hangs from there down to its lens_posterior.
+      const float W = std::isfinite(value(window, n)) ? value(window, n) : 0.0f;
+      set(0, n, -kInff, W);
+      float vitreous_from = W;
+      if (const float L = value(lens, n); std::isfinite(L) && L > W) {
+        set(1, n, W, L);
+        vitreous_from = L;
+      }
+      float unknown_from = vitreous_from;
+      if (std::isfinite(I) && I > vitreous_from) {
+        set(2, n, vitreous_from, I);
         unknown_from = I;
         if (std::isfinite(R) && R > I) {
-          set(2, n, I, R);
+          set(3, n, I, R);
           unknown_from = R;
           if (std::isfinite(bottom) && bottom > R) {
-            set(3, n, R, bottom);
+            set(4, n, R, bottom);
             unknown_from = bottom;
           }
         }
       } else {
-        const float tool_bottom = occluder_bottom(n, 0.0f);
+        const float tool_bottom = occluder_bottom(n, vitreous_from);
         if (std::isfinite(tool_bottom)) {
-          set(1, n, 0.0f, tool_bottom);
+          set(2, n, vitreous_from, tool_bottom);
           unknown_from = tool_bottom;
         }
       }
-      set(4, n, unknown_from, kInff);
+      set(5, n, unknown_from, kInff);
     }
   }
 

@@ -73,6 +73,11 @@ struct LabelDistance {
 /// distance, 1-Lipschitz, beside steep walls and across islands alike. A label's distance is the
 /// smallest over its pieces.
 ///
+/// A posterior scan widened by a prior of the globe (tasks/globe.h: the vitreous between the
+/// pars plana and the scan's window, which no posterior scan shows) may carry two more surfaces:
+/// `window_top`, where the view of the vitreous begins in a column (z_A = 0 where it is absent),
+/// and `lens_posterior`, the back of a lens (`kLens`) that hangs from there.
+///
 /// The model can be re-posed rigidly (the eye moved) without rebuilding: every query takes
 /// points in the current M.
 class AnatomyModel {

@@ -84,11 +84,16 @@ TEST(Incision, SaysWhatItCannotPlace) {
   IncisionSpec pars_plana;
   pars_plana.site = IncisionSite::kParsPlana;
   pars_plana.from_limbus = 3.5 * kMm;
-  const IncisionPlacement a = PlaceIncision(pars_plana, chamber.scan, EyeKind::kPosterior);
+  // An anterior scan has no globe to place it on; nor has a "posterior" scan without a retina.
+  const IncisionPlacement a = PlaceIncision(pars_plana, chamber.scan, EyeKind::kAnterior);
   EXPECT_FALSE(a.ok);
   EXPECT_TRUE(std::regex_search(
-      a.why, std::regex(R"(a posterior scan does not show: give the incision as a point)")))
+      a.why, std::regex(R"(on a posterior scan's globe.*give the incision as a point)")))
       << a.why;
+  const IncisionPlacement no_retina = PlaceIncision(pars_plana, chamber.scan, EyeKind::kPosterior);
+  EXPECT_FALSE(no_retina.ok);
+  EXPECT_TRUE(std::regex_search(no_retina.why, std::regex(R"(no globe: the scan has no ILM)")))
+      << no_retina.why;
   IncisionSpec point;
   point.site = IncisionSite::kPoint;
   point.p_M = Eigen::Vector3d(1e-3, 2e-3, 3e-3);
