@@ -20,25 +20,7 @@ double MidWallRadius(const GlobeFit& globe, const GlobeOptions& options) {
   return globe.radius + 0.5 * options.wall_thickness;
 }
 
-// A surface of the scan at (x, y) of A, bilinear, NaN unless all four nodes about it are in view.
-double SeenDepth(const GeometricScan& scan, const GeometricSurface* s, double x, double y) {
-  if (s == nullptr) return std::numeric_limits<double>::quiet_NaN();
-  const LateralGrid& g = scan.grid;
-  const double u = (x - g.x0) / g.dx, v = (y - g.y0) / g.dy;
-  if (!(u >= 0.0 && v >= 0.0 && u <= static_cast<double>(g.nx - 1) &&
-        v <= static_cast<double>(g.ny - 1))) {
-    return std::numeric_limits<double>::quiet_NaN();
-  }
-  const std::int64_t i = std::min<std::int64_t>(static_cast<std::int64_t>(u), g.nx - 2);
-  const std::int64_t j = std::min<std::int64_t>(static_cast<std::int64_t>(v), g.ny - 2);
-  for (std::int64_t b = j; b <= j + 1; ++b) {
-    for (std::int64_t a = i; a <= i + 1; ++a) {
-      if (!scan.in_view[g.Index(a, b)]) return std::numeric_limits<double>::quiet_NaN();
-    }
-  }
-  return SurfaceDepthInA(scan, *s, x, y);
-}
-
+// Whether the four nodes about (x, y) of A are in the scan's view.
 bool InFootprint(const GeometricScan& scan, double x, double y) {
   const LateralGrid& g = scan.grid;
   const double u = (x - g.x0) / g.dx, v = (y - g.y0) / g.dy;
@@ -189,8 +171,11 @@ GeometricScan WidenWithGlobe(const GeometricScan& scan, const GlobeFit& globe,
       }
       if (InFootprint(scan, x, y)) {
         // What the scan saw (NaN where it did not: a shadow, an unfound surface).
-        const double I = SeenDepth(scan, seen_ilm, x, y), P = SeenDepth(scan, seen_rpe, x, y),
-                     B = SeenDepth(scan, &seen_bottom, x, y);
+        const auto seen = [&](const GeometricSurface* s) {
+          return s == nullptr ? std::numeric_limits<double>::quiet_NaN()
+                              : SurfaceDepthInA(scan, *s, x, y);
+        };
+        const double I = seen(seen_ilm), P = seen(seen_rpe), B = seen(&seen_bottom);
         ilm.z[n] = static_cast<float>(I - z_window);
         rpe.z[n] = static_cast<float>(P - z_window);
         out.bottom[n] = static_cast<float>(B - z_window);
