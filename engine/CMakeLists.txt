@@ -8,6 +8,8 @@ add_library(sclera_engine
   cli/kinematics_commands.cc
   cli/oct_commands.cc
   cli/parse.cc
+  cli/plan_command.cc
+  procedures/procedure_plan.cc
 )
 add_library(sclera::engine ALIAS sclera_engine)
 target_include_directories(sclera_engine PUBLIC ${PROJECT_SOURCE_DIR})

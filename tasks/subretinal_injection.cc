@@ -1,6 +1,8 @@
 #include "tasks/subretinal_injection.h"
 
+#include <algorithm>
 #include <cmath>
+#include <numbers>
 #include <optional>
 #include <sstream>
 
@@ -57,17 +59,40 @@ std::string Mm(const Eigen::Vector3d& p) {
 
 }  // namespace
 
+double EndFaceClearance(const AnatomyModel& model, Tissue label, const Eigen::Vector3d& p_M_tip,
+                        const Eigen::Vector3d& axis_M, double radius) {
+  double least = model.SignedDistance(label, p_M_tip, 0.0).distance;
+  if (radius <= 0.0) return least;
+  // Two directions across the axis.
+  const Eigen::Vector3d u = axis_M.normalized();
+  const Eigen::Vector3d e1 =
+      (std::abs(u.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY())
+          .cross(u)
+          .normalized();
+  const Eigen::Vector3d e2 = u.cross(e1);
+  constexpr int kRim = 64;
+  for (int k = 0; k < kRim; ++k) {
+    const double phi = 2.0 * std::numbers::pi * k / kRim;
+    const Eigen::Vector3d p = p_M_tip + radius * (std::cos(phi) * e1 + std::sin(phi) * e2);
+    least = std::min(least, model.SignedDistance(label, p, 0.0).distance);
+  }
+  // Every point of the rim lies within r·π/64 of a sampled one; the distance is 1-Lipschitz.
+  return least - radius * std::numbers::pi / kRim;
+}
+
 SubretinalGeometry PlaceSubretinalInjection(const SubretinalInjectionSpec& spec,
                                             const AnatomyModel& model,
-                                            const Eigen::Vector3d& p_M_incision) {
+                                            const Eigen::Vector3d& p_M_incision,
+                                            double end_face_radius) {
   SubretinalGeometry g;
   constexpr double kReach = 40e-3;  // longer than any eye
   // The target's point on the ILM.
   Eigen::Vector3d target;
   if (spec.target_en_face) {
-    // Down the line along z_M through the en-face point, from well above the eye.
+    // Down the line along z_M through the en-face point, from above the incision (which lies
+    // in front of the retina).
     const Eigen::Vector3d top(spec.target_en_face->x(), spec.target_en_face->y(),
-                              p_M_incision.z() - 20e-3);
+                              p_M_incision.z() - 1e-3);
     const std::optional<double> s =
         Crossing(model, Tissue::kRetina, top, Eigen::Vector3d::UnitZ(), kReach, false);
     if (!s) {
@@ -115,7 +140,31 @@ SubretinalGeometry PlaceSubretinalInjection(const SubretinalInjectionSpec& spec,
             " leaves no depth between the ILM and the RPE";
     return g;
   }
-  g.p_M_final = g.p_M_ilm + depth * g.axis_M;
+  double final_depth = depth;
+  if (!spec.below_ilm && end_face_radius > 0.0) {
+    // The tool's end face, not only its centre, keeps above_rpe from the RPE: where the axis
+    // meets the RPE obliquely the face's rim reaches deeper than its centre.
+    const auto excess = [&](double d) {
+      return EndFaceClearance(model, Tissue::kChoroid, g.p_M_ilm + d * g.axis_M, g.axis_M,
+                              end_face_radius) -
+             spec.above_rpe;
+    };
+    if (excess(depth) < 0.0) {
+      if (!(excess(0.0) > 0.0)) {
+        g.why = "the retina is " + Um(g.retina_thickness) + " thick along the axis at " +
+                Mm(g.p_M_ilm) + ": a tool end of radius " + Um(end_face_radius) + " cannot keep " +
+                Um(spec.above_rpe) + " from the RPE anywhere in it";
+        return g;
+      }
+      double lo = 0.0, hi = depth;
+      while (hi - lo > 0.1e-6) {
+        const double mid = 0.5 * (lo + hi);
+        (excess(mid) >= 0.0 ? lo : hi) = mid;
+      }
+      final_depth = lo;
+    }
+  }
+  g.p_M_final = g.p_M_ilm + final_depth * g.axis_M;
   g.p_M_pre_injection = g.p_M_ilm - spec.pre_injection_height * g.axis_M;
   g.near_field_steps =
       static_cast<int>(std::ceil((g.p_M_final - g.p_M_pre_injection).norm() / spec.step - 1e-9));

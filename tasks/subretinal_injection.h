@@ -33,9 +33,22 @@ struct SubretinalGeometry {
 /// incision through it, its crossings of the ILM and the RPE, the pre-injection and final points.
 /// Not ok, saying why, when the axis or the en-face line meets no retina, or the retina is too
 /// thin there for the depth asked.
+/// With `end_face_radius` (the tool's shaft radius) > 0 and a depth above the RPE, the final tip
+/// is drawn back along the axis until the tool's whole end face (EndFaceClearance), not only its
+/// centre, keeps `above_rpe` from the RPE (to 0.1 µm): where the axis meets the RPE obliquely
+/// the face's rim reaches deeper than its centre.
 [[nodiscard]] SubretinalGeometry PlaceSubretinalInjection(const SubretinalInjectionSpec& spec,
                                                           const AnatomyModel& model,
-                                                          const Eigen::Vector3d& p_M_incision);
+                                                          const Eigen::Vector3d& p_M_incision,
+                                                          double end_face_radius = 0.0);
+
+/// The least signed distance to `label` of a tool's flat end face: the disc of `radius` about
+/// `axis_M` at the tip (its centre and 64 points of its rim; r·π/64 taken off, what the rim may
+/// hold between them for a 1-Lipschitz distance) [m]. A bevel only takes material away behind
+/// the face.
+[[nodiscard]] double EndFaceClearance(const AnatomyModel& model, Tissue label,
+                                      const Eigen::Vector3d& p_M_tip, const Eigen::Vector3d& axis_M,
+                                      double radius);
 
 /// The injection's success criteria (for the dry run's report), for where the
 /// tip ended: its error against the planned final point along the axis and across it, whether it

@@ -9,6 +9,7 @@
 #include "engine/cli/commands.h"
 #include "engine/cli/oct_commands.h"
 #include "engine/cli/parse.h"
+#include "engine/cli/plan_command.h"
 #include "geometry/io/yaml_reader.h"
 #include "geometry/oct/nrrd.h"
 
@@ -200,6 +201,14 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
                             "repeatability (default) or tool-exchange: what the repeats were");
   precision_cmd->add_flag("--json", precision.json, "Machine-readable output");
 
+  PlanCliOptions plan;
+  CLI::App* plan_cmd = app.add_subcommand(
+      "plan", "Dry run of a task file: plan, optimize and validate every phase on a recorded eye");
+  plan_cmd->add_option("task", plan.task, "The task file (YAML)")->required();
+  plan_cmd->add_option("--eye", plan.eye, "A recorded-eye folder instead of the task's eye");
+  plan_cmd->add_option("--out", plan.out, "Output folder")->required();
+  plan_cmd->add_flag("--json", plan.json, "Machine-readable output (the report)");
+
   std::vector<std::string> reversed(args.rbegin(), args.rend());
   try {
     app.parse(reversed);
@@ -226,6 +235,7 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
     if (precision_cmd->parsed()) return RunPrecision(precision, out);
     if (calibrate_cmd->parsed()) return RunCalibrate(calibrate, out);
     if (query_cmd->parsed()) return RunAnatomyQuery(anatomy_query, out, err);
+    if (plan_cmd->parsed()) return RunPlan(plan, out, err);
     return RunDemo(demo, out);
   } catch (const UsageError& e) {
     err << "sclera: " << e.what() << "\n";

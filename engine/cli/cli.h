@@ -13,6 +13,7 @@ enum ExitCode : int {
   kExitUsage = 2,         ///< bad input: a value, an option or a file
   kExitUnreachable = 3,   ///< the target cannot be reached within the joint limits
   kExitNotConverged = 4,  ///< a solver stopped before an answer
+  kExitNotPlanned = 5,    ///< a procedure has no valid plan, or its plan misses its criteria
 };
 
 /// Runs `sclera` with `args` (without the program name), writing results to `out` and

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <stdexcept>
 
 #include <fmt/format.h>
 
@@ -15,10 +16,15 @@ double Seconds(Clock::time_point since) {
   return std::chrono::duration<double>(Clock::now() - since).count();
 }
 
-// A straight motion from a to b at rest at both ends, as fast as the limits allow: the
-// control points lie on the segment in order, so the curve stays on it; the knot spacing is the
-// least for which the control points' differences keep every velocity, acceleration and jerk
-// limit (they scale as 1/h, 1/h², 1/h³).
+MotionPlan Failed(PlanStatus status, std::string message) {
+  MotionPlan p;
+  p.status = status;
+  p.message = std::move(message);
+  return p;
+}
+
+}  // namespace
+
 SplineTrajectory StraightMotion(const PlanningProblem& problem, const Configuration& a,
                                 const Configuration& b) {
   Eigen::MatrixXd waypoints(a.size(), 2);
@@ -36,14 +42,27 @@ SplineTrajectory StraightMotion(const PlanningProblem& problem, const Configurat
   return s;
 }
 
-MotionPlan Failed(PlanStatus status, std::string message) {
-  MotionPlan p;
-  p.status = status;
-  p.message = std::move(message);
-  return p;
+double MaxTipSpeed(const PlanningProblem& problem, const TrajectorySamples& samples) {
+  double fastest = 0.0;
+  for (int k = 0; k < samples.size(); ++k) {
+    const Eigen::VectorXd q = samples.q.col(k);
+    fastest = std::max(fastest, (problem.TipJacobian(q) * samples.v.col(k)).norm());
+  }
+  return fastest;
 }
 
-}  // namespace
+double LimitTipSpeed(const PlanningProblem& problem, SplineTrajectory* trajectory,
+                     double max_tip_speed, double rate) {
+  if (!(max_tip_speed > 0.0)) {
+    throw std::invalid_argument("LimitTipSpeed: the tip speed limit must be positive");
+  }
+  // Sampling misses the peak between samples by a second-order amount; 0.1 % covers it at the
+  // drives' rate for any curve the limits allow.
+  const double fastest = MaxTipSpeed(problem, Sample(*trajectory, rate)) * (1.0 + 1e-3);
+  const double k = std::max(1.0, fastest / max_tip_speed);
+  trajectory->h *= k;
+  return k;
+}
 
 double MotionPlan::duration() const {
   double d = 0.0;
@@ -109,7 +128,10 @@ MotionPlan PlanMotion(const PlanningProblem& problem, const MotionPlannerOptions
     MotionSegment segment;
     segment.name = "move";
     segment.trajectory = r.trajectory;
-    segment.samples = Sample(r.trajectory, options.sample_rate);
+    if (options.max_tip_speed > 0.0) {
+      LimitTipSpeed(problem, &segment.trajectory, options.max_tip_speed, options.sample_rate);
+    }
+    segment.samples = Sample(segment.trajectory, options.sample_rate);
     segment.validation = ValidateTrajectory(problem, segment.samples);
     segment.rcm_bound = problem.rcm_bound();
     plan.validate_time += Seconds(t_val);

@@ -20,7 +20,27 @@ struct MotionPlannerOptions {
   /// When validation finds a clearance breach between knots, the optimizer runs again with its
   /// clearance buffer doubled, at most this many times.
   int attempts = 3;
+  /// The tool tip's speed limit [m/s] (a task's approach, work or retract speed); 0: only the
+  /// joints' limits. The optimized trajectory is slowed uniformly (LimitTipSpeed) to keep it.
+  double max_tip_speed = 0.0;
 };
+
+/// The trajectory slowed uniformly in time (its knot spacing scaled, which scales velocities
+/// by 1/k, accelerations by 1/k², jerks by 1/k³, so every joint limit it kept still holds) until
+/// the tip's speed |J_tip(q) q̇|, evaluated at `rate` samples, stays within `max_tip_speed`
+/// (> 0). Unchanged when it already does. Returns the factor k ≥ 1 applied.
+double LimitTipSpeed(const PlanningProblem& problem, SplineTrajectory* trajectory,
+                     double max_tip_speed, double rate = 1000.0);
+
+/// A straight motion from a to b in configuration space, at rest at both ends, as fast as the
+/// problem's limits allow: 12 control points on the segment in order (so the curve stays on it),
+/// at the least knot spacing whose control-point differences keep every velocity, acceleration
+/// and jerk limit (they scale as 1/h, 1/h², 1/h³; the convex hull then bounds the whole curve).
+[[nodiscard]] SplineTrajectory StraightMotion(const PlanningProblem& problem,
+                                              const Configuration& a, const Configuration& b);
+
+/// The largest tip speed |J_tip(q) q̇| over the samples [m/s].
+[[nodiscard]] double MaxTipSpeed(const PlanningProblem& problem, const TrajectorySamples& samples);
 
 /// One validated trajectory segment: its problem's start to its end.
 struct MotionSegment {

@@ -4,6 +4,7 @@
 #include <fstream>
 #include <map>
 #include <stdexcept>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -11,6 +12,16 @@ namespace sclera {
 
 void WriteTrajectoryCsv(const PlanningProblem& problem, const TrajectorySamples& samples,
                         const std::filesystem::path& file, double d5) {
+  WriteTrajectoryCsv(problem, samples, file,
+                     std::vector<double>(static_cast<std::size_t>(samples.size()), d5));
+}
+
+void WriteTrajectoryCsv(const PlanningProblem& problem, const TrajectorySamples& samples,
+                        const std::filesystem::path& file, std::span<const double> d5) {
+  if (d5.size() != static_cast<std::size_t>(samples.size())) {
+    throw std::invalid_argument(
+        fmt::format("WriteTrajectoryCsv: {} d5 values for {} samples", d5.size(), samples.size()));
+  }
   std::string text = "t_s,theta1_deg,theta2_deg,d3_mm,theta4_deg,d5_mm";
   if (problem.stage_dofs()) text += ",stage_x_mm,stage_y_mm,stage_z_mm";
   text += ",tip_x_mm,tip_y_mm,tip_z_mm,axis_x,axis_y,axis_z\n";
@@ -20,7 +31,7 @@ void WriteTrajectoryCsv(const PlanningProblem& problem, const TrajectorySamples&
     for (int i = 0; i < kArmDofs; ++i) {
       text += fmt::format(",{:.9g}", PlanningProblem::DofToFileUnits(i, x[i]));
     }
-    text += fmt::format(",{:.9g}", d5 * 1e3);
+    text += fmt::format(",{:.9g}", d5[static_cast<std::size_t>(k)] * 1e3);
     for (int i = kArmDofs; i < problem.dofs(); ++i) {
       text += fmt::format(",{:.9g}", PlanningProblem::DofToFileUnits(i, x[i]));
     }

@@ -1,6 +1,7 @@
 #pragma once
 
 #include <filesystem>
+#include <span>
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -18,6 +19,11 @@ namespace sclera {
 /// @throws std::runtime_error when the file cannot be written.
 void WriteTrajectoryCsv(const PlanningProblem& problem, const TrajectorySamples& samples,
                         const std::filesystem::path& file, double d5 = 0.0);
+/// The same with d5 given at each sample [m] (the tool's function moving: an injection's
+/// plunger, say).
+/// @throws std::invalid_argument when `d5` does not hold one value per sample.
+void WriteTrajectoryCsv(const PlanningProblem& problem, const TrajectorySamples& samples,
+                        const std::filesystem::path& file, std::span<const double> d5);
 
 /// The plan's report (README, "Plan report"): `status`, `message`, `trajectory` (the CSV's file
 /// name), `duration_s`, `incision_M_mm`, `rcm_bound_mm`, `max_rcm_error_mm`, `clearance`

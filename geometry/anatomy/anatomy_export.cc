@@ -132,6 +132,9 @@ struct Raster {
   int cols = 0, rows = 0;
   double su = 1.0, sv = 1.0;
   std::vector<Tissue> labels;  // v * cols + u
+  // Drawn over it, in raster units (u across columns, v down rows, cell centres at integers).
+  std::vector<cv::Point2d> path;
+  std::vector<std::pair<cv::Point2d, std::string>> points;
 };
 
 int TextWidth(const std::string& text) {
@@ -214,6 +217,24 @@ cv::Mat Render(const Raster& r, const std::string& title,
       cv::line(section, {x0, y}, {x0 + 11, y}, cv::Scalar(255, 255, 255), 1);
     }
     OutlinedText(&section, text, {16, std::clamp(y + 5, 12, std::max(12, height - 2))});
+  }
+
+  // The overlay: the path as a yellow line outlined in black, the points as rings with names.
+  const auto to_pixel = [&](const cv::Point2d& q) {
+    return cv::Point(static_cast<int>(std::lround((q.x + 0.5) * k)),
+                     static_cast<int>(std::lround((q.y + 0.5) * r.sv / pixel)));
+  };
+  if (r.path.size() >= 2) {
+    std::vector<cv::Point> line;
+    for (const cv::Point2d& q : r.path) line.push_back(to_pixel(q));
+    cv::polylines(section, line, false, cv::Scalar(0, 0, 0), 4, cv::LINE_AA);
+    cv::polylines(section, line, false, cv::Scalar(0, 230, 255), 2, cv::LINE_AA);
+  }
+  for (const auto& [q, text] : r.points) {
+    const cv::Point at = to_pixel(q);
+    cv::circle(section, at, 6, cv::Scalar(0, 0, 0), 3, cv::LINE_AA);
+    cv::circle(section, at, 6, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
+    OutlinedText(&section, text, {at.x + 9, at.y - 6});
   }
 
   // Legend layout: entries flow left to right and wrap.
@@ -393,6 +414,15 @@ void WritePly(const AnatomyModel& model, const std::filesystem::path& file) {
 std::vector<std::filesystem::path> WriteAnatomyPictures(const AnatomyModel& model,
                                                         const std::filesystem::path& dir,
                                                         int bscans) {
+  PictureOptions options;
+  options.bscans = bscans;
+  return WriteAnatomyPictures(model, dir, options);
+}
+
+std::vector<std::filesystem::path> WriteAnatomyPictures(const AnatomyModel& model,
+                                                        const std::filesystem::path& dir,
+                                                        const PictureOptions& options) {
+  const int bscans = options.bscans;
   if (bscans < 0) {
     throw std::invalid_argument(
         fmt::format("WriteAnatomyPictures: bscans is {}; expected 0 or more", bscans));
@@ -438,6 +468,27 @@ std::vector<std::filesystem::path> WriteAnatomyPictures(const AnatomyModel& mode
                                         static_cast<double>(bscans + 1));
     if (rows.empty() || rows.back() != j) rows.push_back(j);
   }
+  const RigidTransform X_AM = X_MA.inverse();
+  for (const Eigen::Vector3d& p_M : options.rows_through_M) {
+    const double v = ((X_AM * p_M).y() - grid.y0) / grid.dy;
+    if (!(v > -0.5 && v < static_cast<double>(grid.ny) - 0.5)) continue;
+    rows.push_back(std::clamp<std::int64_t>(std::llround(v), 0, grid.ny - 1));
+  }
+  std::sort(rows.begin(), rows.end());
+  rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
+  // The overlay in A; a long path thinned to at most 4000 points for drawing.
+  std::vector<Eigen::Vector3d> path_A;
+  const std::size_t stride = std::max<std::size_t>(1, options.overlay.path_M.size() / 4000);
+  for (std::size_t k = 0; k < options.overlay.path_M.size(); k += stride) {
+    path_A.push_back(X_AM * options.overlay.path_M[k]);
+  }
+  if (!options.overlay.path_M.empty()) path_A.push_back(X_AM * options.overlay.path_M.back());
+  const auto overlay = [&](Raster* r, auto&& to_raster) {
+    for (const Eigen::Vector3d& p : path_A) r->path.push_back(to_raster(p));
+    for (const auto& [p_M, name] : options.overlay.points_M) {
+      r->points.emplace_back(to_raster(X_AM * p_M), name);
+    }
+  };
 
   std::vector<std::filesystem::path> written;
   const int nx = static_cast<int>(grid.nx);
@@ -457,7 +508,10 @@ std::vector<std::filesystem::path> WriteAnatomyPictures(const AnatomyModel& mode
     const std::string title =
         fmt::format("B-scan {} (y_A = {:.3f} mm): label at each point, z_A {:.3f} to {:.3f} mm", j,
                     grid.Y(j) * 1e3, z_lo * 1e3, z_hi * 1e3);
-    const std::filesystem::path file = dir / fmt::format("labels_bscan_{}.png", j);
+    overlay(&r, [&](const Eigen::Vector3d& p) {
+      return cv::Point2d((p.x() - grid.x0) / grid.dx, (p.z() - z_lo) / dz - 0.5);
+    });
+    const std::filesystem::path file = dir / fmt::format("{}_bscan_{}.png", options.prefix, j);
     WritePng(file, Render(r, title, {}));
     written.push_back(file);
   }
@@ -515,7 +569,10 @@ std::vector<std::filesystem::path> WriteAnatomyPictures(const AnatomyModel& mode
   }
   std::vector<std::pair<double, std::string>> marks;
   for (const std::int64_t j : rows) marks.emplace_back(static_cast<double>(j), std::to_string(j));
-  const std::filesystem::path file = dir / "labels_enface.png";
+  overlay(&r, [&](const Eigen::Vector3d& p) {
+    return cv::Point2d((p.x() - grid.x0) / grid.dx, (p.y() - grid.y0) / grid.dy);
+  });
+  const std::filesystem::path file = dir / (options.prefix + "_enface.png");
   WritePng(file,
            Render(r, "En face: first tissue met from above (z_A = 0 down); ticks: B-scans", marks));
   written.push_back(file);

@@ -1,7 +1,11 @@
 #pragma once
 
 #include <filesystem>
+#include <string>
+#include <utility>
 #include <vector>
+
+#include <Eigen/Core>
 
 #include "geometry/anatomy/anatomy_model.h"
 
@@ -62,5 +66,25 @@ void WritePly(const AnatomyModel& model, const std::filesystem::path& file);
 std::vector<std::filesystem::path> WriteAnatomyPictures(const AnatomyModel& model,
                                                         const std::filesystem::path& dir,
                                                         int bscans = 3);
+
+/// What a plan draws over the pictures, in the model's current M: the tool tip's path (a
+/// polyline; on a B-scan its projection onto the section's plane) and named points.
+struct PictureOverlay {
+  std::vector<Eigen::Vector3d> path_M;
+  std::vector<std::pair<Eigen::Vector3d, std::string>> points_M;
+};
+/// How WriteAnatomyPictures draws: `bscans` evenly spaced B-scans and one through the grid row
+/// nearest each of `rows_through_M`, files named `<prefix>_bscan_<j>.png` and
+/// `<prefix>_enface.png`, with the overlay drawn on every picture.
+struct PictureOptions {
+  int bscans = 3;
+  std::string prefix = "labels";
+  std::vector<Eigen::Vector3d> rows_through_M;
+  PictureOverlay overlay;
+};
+/// The same pictures with the options' rows, names and overlay.
+std::vector<std::filesystem::path> WriteAnatomyPictures(const AnatomyModel& model,
+                                                        const std::filesystem::path& dir,
+                                                        const PictureOptions& options);
 
 }  // namespace sclera

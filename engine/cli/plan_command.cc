@@ -1,0 +1,78 @@
+#include "engine/cli/plan_command.h"
+
+#include <cmath>
+#include <filesystem>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "engine/cli/cli.h"
+#include "engine/cli/parse.h"
+#include "engine/planning/path_planner.h"
+#include "engine/procedures/procedure_plan.h"
+#include "tasks/task_file.h"
+
+namespace sclera::cli {
+
+int RunPlan(const PlanCliOptions& o, std::ostream& out, std::ostream& err) {
+  if (o.out.empty()) throw UsageError("--out: an output folder is needed");
+  // The task is read (and every problem in it reported) before anything is made.
+  const TaskSpec task = LoadTaskFile(o.task, PlannerNames());
+  if (!o.eye.empty() && !std::filesystem::exists(o.eye)) {
+    throw UsageError(fmt::format("--eye: {}: no such recorded eye", o.eye));
+  }
+  std::error_code made;
+  std::filesystem::create_directories(o.out, made);
+  if (made || !std::filesystem::is_directory(o.out)) {
+    throw UsageError(fmt::format("--out: {}: cannot make this folder{}", o.out,
+                                 made ? " (" + made.message() + ")" : ""));
+  }
+  DryRunOptions options;
+  if (!o.eye.empty()) options.eye = o.eye;
+  options.progress = [&err](std::string_view step, double fraction) {
+    err << fmt::format("sclera plan: [{:3.0f}%] {}\n", 100.0 * fraction, step);
+    err.flush();
+  };
+  const std::unique_ptr<ProcedurePlan> plan = PlanProcedure(task, options);
+  err << "sclera plan: writing the trajectory, the report and the pictures\n";
+  const std::vector<std::filesystem::path> files = WriteProcedureFiles(*plan, o.out);
+
+  if (o.json) {
+    nlohmann::ordered_json j = ProcedureReport(*plan, "trajectory.csv");
+    nlohmann::ordered_json list = nlohmann::ordered_json::array();
+    for (const auto& f : files) list.push_back(f.string());
+    j["files"] = list;
+    out << j.dump() << "\n";
+  } else {
+    out << fmt::format("{} on {}: {}{}\n", ToString(task.procedure),
+                       options.eye.value_or(task.eye).filename().string(), ToString(plan->status),
+                       plan->message.empty() ? "" : " — " + plan->message);
+    double duration = 0.0;
+    for (const ProcedurePhase& p : plan->phases) {
+      duration += p.plan.duration();
+      out << fmt::format("  {:<11} {:>8.2f} s  {}  tip up to {:.3f} mm/s (limit {:.3f})\n", p.name,
+                         p.plan.duration(), ToString(p.plan.status), p.tip_speed * 1e3,
+                         p.max_tip_speed * 1e3);
+    }
+    if (plan->subretinal_criteria) {
+      const SubretinalCriteria& c = *plan->subretinal_criteria;
+      out << fmt::format(
+          "  criteria: depth error {:+.2f} um (within 5 um: {}), lateral {:.2f} um, in the "
+          "retina: {}, end face {:.1f} um above the RPE\n",
+          c.depth_error * 1e6, std::abs(c.depth_error) <= 5e-6 ? "yes" : "no",
+          c.lateral_error * 1e6, c.in_retina ? "yes" : "no", plan->rpe_clearance * 1e6);
+    }
+    out << fmt::format("  {:.1f} s of motion, planned in {:.2f} s; written to {}\n", duration,
+                       plan->timing.total, o.out);
+  }
+  switch (plan->status) {
+    case ProcedureStatus::kPlanned:
+      return kExitOk;
+    case ProcedureStatus::kUnreachable:
+      return kExitUnreachable;
+    default:
+      return kExitNotPlanned;
+  }
+}
+
+}  // namespace sclera::cli

@@ -1,0 +1,679 @@
+#include "engine/procedures/procedure_plan.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <numbers>
+
+#include <fmt/format.h>
+
+#include "engine/planning/trajectory_io.h"
+#include "geometry/anatomy/anatomy_export.h"
+#include "geometry/anatomy/optical_correction.h"
+#include "geometry/io/text_file.h"
+#include "geometry/oct/recorded_eye.h"
+#include "geometry/oct/segmentation.h"
+#include "geometry/oct/tool_localization.h"
+#include "geometry/oct/volume_io.h"
+#include "tasks/incision.h"
+
+namespace sclera {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using Json = nlohmann::ordered_json;
+
+constexpr double kMm = 1e-3;
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+double Seconds(Clock::time_point since) {
+  return std::chrono::duration<double>(Clock::now() - since).count();
+}
+
+void Progress(const DryRunOptions& o, std::string_view step, double fraction) {
+  if (o.progress) o.progress(step, fraction);
+}
+
+// The least end-face clearance to `label` over the samples, certified between the ones
+// evaluated: a sample is evaluated again once the end face (which moves by at most the tip's
+// displacement plus the radius times the axis' turn) may have covered half the clearance last
+// found.
+double LeastEndFaceClearance(const PlanningProblem& problem, const AnatomyModel& model,
+                             Tissue label, const TrajectorySamples& samples, double r,
+                             double* at_t) {
+  double least = kInf;
+  RigidTransform anchor;
+  double anchor_value = -kInf;
+  for (int k = 0; k < samples.size(); ++k) {
+    const RigidTransform X = problem.ToolPose(samples.q.col(k));
+    if (anchor_value > 0.0 && k + 1 < samples.size()) {
+      const double turn =
+          std::acos(std::clamp(X.rotation().col(2).dot(anchor.rotation().col(2)), -1.0, 1.0));
+      const double moved = (X.translation() - anchor.translation()).norm() + r * turn;
+      if (moved < 0.5 * anchor_value) continue;
+    }
+    anchor = X;
+    anchor_value = EndFaceClearance(model, label, X.translation(), X.rotation().col(2), r);
+    if (anchor_value < least) {
+      least = anchor_value;
+      if (at_t != nullptr) *at_t = samples.t[k];
+    }
+  }
+  return least;
+}
+
+// A segment validated on its problem, as a one-segment motion plan.
+MotionPlan SegmentPlan(const PlanningProblem& problem, std::string name,
+                       SplineTrajectory trajectory, double rate) {
+  MotionPlan plan;
+  const Clock::time_point t0 = Clock::now();
+  MotionSegment segment;
+  segment.name = std::move(name);
+  segment.trajectory = std::move(trajectory);
+  segment.samples = Sample(segment.trajectory, rate);
+  segment.validation = ValidateTrajectory(problem, segment.samples);
+  segment.rcm_bound = problem.rcm_bound();
+  plan.validate_time = Seconds(t0);
+  plan.total_time = plan.validate_time;
+  plan.planner = "none";
+  plan.status = segment.validation.valid ? PlanStatus::kSolved : PlanStatus::kValidationFailed;
+  if (!segment.validation.valid) {
+    plan.message = "validation: " + segment.validation.violations.front().Describe();
+  }
+  plan.path = {segment.trajectory.KnotPoint(0),
+               segment.trajectory.KnotPoint(segment.trajectory.points() - 3)};
+  plan.segments.push_back(std::move(segment));
+  return plan;
+}
+
+// Rest-to-rest steps from a to b along their segment, each at most `step` long: every control
+// point of the uniform cubic B-spline repeated three times, so the curve stops at each step's
+// end (at knots 3k it is there with zero velocity and acceleration) and moves between them
+// within the segment (convex hull). The knot spacing keeps `speed` for the tip's motion along
+// the segment of length `tip_length` (its velocity bound is a step per knot spacing) and every
+// DOF's limits.
+SplineTrajectory Staircase(const PlanningProblem& problem, const Configuration& a,
+                           const Configuration& b, int steps, double tip_length, double speed) {
+  SplineTrajectory s;
+  s.control.resize(a.size(), 3 * (steps + 1));
+  for (int k = 0; k <= steps; ++k) {
+    const Configuration p = a + (b - a) * (static_cast<double>(k) / steps);
+    for (int c = 0; c < 3; ++c) s.control.col(3 * k + c) = p;
+  }
+  const DofLimits& l = problem.limits();
+  double h = tip_length / steps / speed;
+  const Eigen::VectorXd d = (b - a).cwiseAbs() / steps;
+  for (int i = 0; i < a.size(); ++i) {
+    if (d[i] == 0.0) continue;
+    h = std::max({h, d[i] / l.velocity[i], std::sqrt(d[i] / l.acceleration[i]),
+                  std::cbrt(d[i] / l.jerk[i])});
+  }
+  s.h = h * (1.0 + 1e-9);
+  return s;
+}
+
+// The arm held at x for `duration` [s].
+SplineTrajectory Hold(const Configuration& x, double duration) {
+  SplineTrajectory s;
+  s.control = x.replicate(1, 4);
+  s.h = std::max(duration, 1e-3);
+  return s;
+}
+
+// x with its insertion moved so that the tip advances `along` on the tool's own line.
+Configuration Inserted(const Configuration& x, double along) {
+  Configuration y = x;
+  y[kD3] += along;
+  return y;
+}
+
+// The smallest distance along the ray from the incision through `toward` beyond which the
+// ray's points keep the margin of every obstacle plus the shaft's radius, up to 5 mm: where the
+// wound ends and the eye's inside begins.
+double WoundDepth(const AnatomyModel& model, const Eigen::Vector3d& incision,
+                  const Eigen::Vector3d& toward, double radius) {
+  const Eigen::Vector3d u = (toward - incision).normalized();
+  const double reach = std::min(5 * kMm, (toward - incision).norm());
+  double clear_from = kInf;
+  for (double s = 0.0; s <= reach; s += 0.02 * kMm) {
+    const bool clear = model.MarginDistance(incision + s * u, TissueSet::Obstacles()) > radius;
+    if (!clear) {
+      clear_from = kInf;
+    } else if (clear_from == kInf) {
+      clear_from = s;
+    }
+  }
+  return clear_from;
+}
+
+struct Loaded {
+  GeometricScan scan;
+  std::vector<Occluder> occluders;
+};
+
+Loaded LoadScan(const TaskSpec& task, const DryRunOptions& options, const ToolDescription& tool,
+                EyeKind* kind) {
+  const RecordedEye eye = LoadRecordedEye(options.eye.value_or(task.eye));
+  *kind = eye.kind;
+  if (options.volume < 0 || options.volume >= static_cast<int>(eye.volumes.size())) {
+    throw std::runtime_error(fmt::format("{}: no volume {} (it holds {})", eye.folder.string(),
+                                         options.volume, eye.volumes.size()));
+  }
+  const Volume volume = LoadVolume(eye.volumes[static_cast<std::size_t>(options.volume)].file);
+  Progress(options, "segmenting the scan", 0.1);
+  SegmentationOptions seg;
+  seg.kind = eye.kind;
+  seg.axial_resolution = eye.scanner.axial_resolution;
+  const std::vector<LabelledSurface> surfaces = SegmentSurfaces(volume, seg);
+  Loaded out;
+  // An instrument in the scan shadows what lies beneath it, no more.
+  ToolLocalizationOptions lo;
+  lo.shaft_radius = tool.shaft_radius;
+  const ToolLocalization found = LocalizeTool(volume, lo);
+  if (found.status == ToolLocalizationStatus::kOk) {
+    Eigen::Vector3d tip = found.p_M_tip, axis = found.z_M_tool;
+    if (eye.media.depth_is_optical_path || eye.media.corneal_refraction) {
+      CorrectToolPose(ImageToGeometry(surfaces, volume, eye.kind, eye.media), &tip, &axis);
+    }
+    out.occluders.push_back(Occluder{tip, axis, tool.shaft_radius});
+  }
+  out.scan = CorrectOptics(surfaces, volume, eye.kind, eye.media);
+  return out;
+}
+
+void Fail(ProcedurePlan* plan, ProcedureStatus status, std::string message) {
+  plan->status = status;
+  plan->message = std::move(message);
+}
+
+// The largest radius of the tool's parts along its axis: what passes through the wound.
+double AxialRadius(const ToolDescription& tool) {
+  double r = tool.shaft_radius;
+  for (const ToolPrimitive& p : tool.parts) r = std::max(r, p.BoundingRadius());
+  return r;
+}
+
+// The tip's speed limit of a phase kept by a phase plan (the fastest it moves, for the report).
+void Finish(ProcedurePhase* phase) {
+  phase->tip_speed = 0.0;
+  for (const MotionSegment& s : phase->plan.segments) {
+    phase->tip_speed = std::max(phase->tip_speed, MaxTipSpeed(*phase->problem, s.samples));
+  }
+}
+
+// A phase made of straight segments through `points`, each slowed to `speed`, validated on
+// `problem` (whose start is replaced by each segment's start).
+MotionPlan StraightPhase(const PlanningProblem& problem, const std::vector<Configuration>& points,
+                         const std::vector<std::string>& names, double speed, double rate) {
+  MotionPlan plan;
+  plan.status = PlanStatus::kSolved;
+  plan.planner = "none";
+  for (std::size_t k = 0; k + 1 < points.size(); ++k) {
+    const PlanningProblem p = problem.WithStart(points[k]);
+    SplineTrajectory t = StraightMotion(p, points[k], points[k + 1]);
+    LimitTipSpeed(p, &t, speed, rate);
+    MotionPlan one = SegmentPlan(p, names[k], std::move(t), rate);
+    plan.validate_time += one.validate_time;
+    plan.total_time += one.total_time;
+    if (!one.ok()) return one;
+    plan.path.push_back(points[k]);
+    plan.segments.push_back(std::move(one.segments.front()));
+  }
+  plan.path.push_back(points.back());
+  return plan;
+}
+
+void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
+  const TaskSpec& task = plan->task;
+  const SubretinalInjectionSpec& spec = *task.subretinal_injection;
+  constexpr double kRate = 1000.0;
+  Progress(options, "placing the injection", 0.4);
+  const SubretinalGeometry g =
+      PlaceSubretinalInjection(spec, *plan->model, plan->p_M_incision, plan->tool.shaft_radius);
+  plan->subretinal = g;
+  if (!g.ok) return Fail(plan, ProcedureStatus::kNoTarget, g.why);
+
+  // Dock, then check the reach before any planning time is spent.
+  const std::vector<Eigen::Vector3d> targets = {g.p_M_pre_injection, g.p_M_final};
+  const Calibration calibration =
+      task.calibration
+          ? LoadCalibration(*task.calibration)
+          : Calibration::Nominal(plan->robot, task.arm,
+                                 DockingPose(plan->robot, task.arm, plan->p_M_incision, targets));
+  plan->arm = std::make_unique<CalibratedArm>(plan->robot, calibration);
+  plan->stage_dofs = task.calibration.has_value();
+  plan->reach = CheckReach(*plan->arm, targets);
+  if (!plan->reach.all()) {
+    return Fail(plan, ProcedureStatus::kUnreachable,
+                "docked at the incision, " + plan->reach.Summary());
+  }
+
+  // The wound through the wall exempts the shaft; inside it, every obstacle counts. The near
+  // field enters the retina (the procedure's target, not an obstacle) and keeps clear of the
+  // RPE by its own check on the scan's model.
+  const AnatomyModel& path_model = plan->path_model ? *plan->path_model : *plan->model;
+  const double wound =
+      WoundDepth(path_model, plan->p_M_incision, g.p_M_pre_injection, AxialRadius(plan->tool));
+  if (!std::isfinite(wound)) {
+    return Fail(plan, ProcedureStatus::kNoIncision,
+                fmt::format("the incision at [{:.3f}, {:.3f}, {:.3f}] mm opens onto no free space "
+                            "toward the target within 5 mm",
+                            plan->p_M_incision.x() * 1e3, plan->p_M_incision.y() * 1e3,
+                            plan->p_M_incision.z() * 1e3));
+  }
+  plan->port_radius = wound + 0.1 * kMm;
+  const IncisionPort port{plan->p_M_incision, plan->port_radius, true};
+  plan->far_checker = std::make_unique<ToolCollisionChecker>(path_model, plan->tool, port);
+  TissueSet near_obstacles = TissueSet::Obstacles();
+  near_obstacles.erase(Tissue::kRetina);
+  near_obstacles.erase(Tissue::kChoroid);
+  plan->near_checker =
+      std::make_unique<ToolCollisionChecker>(path_model, plan->tool, port, near_obstacles);
+
+  // The start: the tool through the wound, the arm at the middle of its ranges (the docking
+  // points it at the targets), else on the injection's axis.
+  const int dofs = kArmDofs + (plan->stage_dofs ? kStageDofs : 0);
+  const double entry = plan->port_radius + 0.3 * kMm;
+  Configuration x0 = Configuration::Zero(dofs);
+  x0.head<kArmDofs>() = 0.5 * (plan->robot.lower_limits() + plan->robot.upper_limits());
+  x0[kD3] = entry;
+  x0[kTheta4] = 0.0;
+  if (plan->stage_dofs) x0.tail<kStageDofs>() = plan->arm->stage_home();
+  GoalSpec goal;
+  goal.p_M_tip = g.p_M_pre_injection;
+  goal.tolerance = 1e-6;
+  PlanningProblem far(*plan->arm, *plan->far_checker, plan->p_M_incision, task.planner.rcm_bound,
+                      x0, goal, plan->stage_dofs);
+  if (!far.IsValid(x0)) {
+    const IkResult ik = plan->arm->InverseKinematicsInM(plan->p_M_incision + entry * g.axis_M, 0.0,
+                                                        plan->arm->stage_home());
+    if (Reached(ik.status)) {
+      x0.head<kArmDofs>() = ik.q;
+      far = far.WithStart(x0);
+    }
+  }
+
+  Progress(options, "planning the approach (far field)", 0.5);
+  MotionPlannerOptions mo;
+  mo.path.planner = task.planner.name;
+  mo.path.time_budget = task.planner.time_budget;
+  mo.path.seed = task.planner.seed;
+  mo.max_tip_speed = task.speeds.approach;
+  ProcedurePhase approach;
+  approach.name = "approach";
+  approach.problem = far;
+  approach.plan = PlanMotion(far, mo);
+  approach.max_tip_speed = task.speeds.approach;
+  if (!approach.plan.ok()) {
+    Fail(plan, ProcedureStatus::kPlanFailed,
+         fmt::format("approach: {}: {}", ToString(approach.plan.status), approach.plan.message));
+    plan->phases.push_back(std::move(approach));
+    return;
+  }
+  Finish(&approach);
+  const TrajectorySamples& last = approach.plan.segments.back().samples;
+  const Configuration x_pre = last.q.col(last.size() - 1);
+  plan->phases.push_back(std::move(approach));
+
+  // Near field: along the tool's own line (the far field's end puts it through the target),
+  // in steps of at most `step`, stopping at each.
+  Progress(options, "near field", 0.7);
+  const RigidTransform X_pre = far.ToolPose(x_pre);
+  const Eigen::Vector3d u = X_pre.rotation().col(2);
+  const double along = (g.p_M_final - X_pre.translation()).dot(u);
+  const int steps = std::max(1, static_cast<int>(std::ceil(along / spec.step - 1e-9)));
+  const Configuration x_final = Inserted(x_pre, along);
+  const PlanningProblem near =
+      PlanningProblem(*plan->arm, *plan->near_checker, plan->p_M_incision, task.planner.rcm_bound,
+                      x_pre, goal, plan->stage_dofs);
+  ProcedurePhase near_field;
+  near_field.name = "near_field";
+  near_field.problem = near;
+  near_field.max_tip_speed = task.speeds.work;
+  near_field.plan = SegmentPlan(
+      near, "steps", Staircase(near, x_pre, x_final, steps, along, task.speeds.work), kRate);
+  const bool near_ok = near_field.plan.ok();
+  if (near_ok) Finish(&near_field);
+  plan->phases.push_back(std::move(near_field));
+  if (!near_ok) {
+    return Fail(plan, ProcedureStatus::kPlanFailed,
+                "near field: " + plan->phases.back().plan.message);
+  }
+  double rpe_t = 0.0;
+  plan->rpe_clearance = LeastEndFaceClearance(near, *plan->model, Tissue::kChoroid,
+                                              plan->phases.back().plan.segments.front().samples,
+                                              plan->tool.shaft_radius, &rpe_t);
+
+  // Inject: d5 driven through the stroke at the injection speed (rest to rest; its velocity
+  // bound is the stroke per knot spacing over three spans), then held; the arm still.
+  Progress(options, "injection and retraction", 0.85);
+  ProcedurePhase inject;
+  inject.name = "inject";
+  inject.problem = near.WithStart(x_final);
+  const double stroke_time = 3.0 * spec.stroke / spec.injection_speed;
+  inject.plan = SegmentPlan(*inject.problem, "inject_and_hold",
+                            Hold(x_final, stroke_time + spec.hold), kRate);
+  SplineTrajectory plunger;
+  plunger.control = Eigen::RowVectorXd::Zero(6);
+  plunger.control.rightCols(3).setConstant(spec.stroke);
+  plunger.h = spec.stroke / spec.injection_speed;
+  for (double t : inject.plan.segments.front().samples.t) {
+    Eigen::VectorXd d;
+    plunger.Evaluate(std::min(t, plunger.duration()), &d);
+    inject.d5.push_back(d[0]);
+  }
+  const bool inject_ok = inject.plan.ok();
+  if (inject_ok) Finish(&inject);
+  plan->phases.push_back(std::move(inject));
+  if (!inject_ok) {
+    return Fail(plan, ProcedureStatus::kPlanFailed, "inject: " + plan->phases.back().plan.message);
+  }
+
+  // Retract along the axis: out of the retina to the pre-injection point (the near field's
+  // obstacles), then back to where the approach began on this line (every obstacle again).
+  ProcedurePhase retract;
+  retract.name = "retract";
+  retract.d5_start = spec.stroke;
+  retract.max_tip_speed = task.speeds.retract;
+  retract.problem = near.WithStart(x_final);
+  const Configuration x_out = Inserted(x_pre, entry - x_pre[kD3]);
+  MotionPlan out_of_retina =
+      StraightPhase(near, {x_final, x_pre}, {"out_of_retina"}, task.speeds.retract, kRate);
+  MotionPlan back =
+      StraightPhase(far, {x_pre, x_out}, {"to_the_wound"}, task.speeds.retract, kRate);
+  retract.plan = out_of_retina;
+  if (out_of_retina.ok() && back.ok()) {
+    for (MotionSegment& s : back.segments) retract.plan.segments.push_back(std::move(s));
+    retract.plan.validate_time += back.validate_time;
+    retract.plan.total_time += back.total_time;
+    retract.plan.path.push_back(x_out);
+  } else if (out_of_retina.ok()) {
+    retract.plan = back;
+  }
+  const bool retract_ok = retract.plan.ok();
+  if (retract_ok) Finish(&retract);
+  plan->phases.push_back(std::move(retract));
+  if (!retract_ok) {
+    return Fail(plan, ProcedureStatus::kPlanFailed, "retract: " + plan->phases.back().plan.message);
+  }
+
+  // The criteria, where the near field ends.
+  plan->subretinal_criteria =
+      EvaluateSubretinalInjection(g, *plan->model, near.ToolPose(x_final).translation());
+  const SubretinalCriteria& c = *plan->subretinal_criteria;
+  if (!c.Met() || !(plan->rpe_clearance > 0.0)) {
+    return Fail(plan, ProcedureStatus::kCriteriaNotMet,
+                fmt::format("the planned tip ends {:.1f} um from the target along the axis{}{}{}",
+                            c.depth_error * 1e6, c.in_retina ? "" : ", outside the retina",
+                            c.rpe_clearance > 0.0 ? "" : ", at or through the RPE",
+                            plan->rpe_clearance > 0.0
+                                ? ""
+                                : fmt::format(", its end face {:.1f} um into the choroid at t = "
+                                              "{:.3f} s of the near field",
+                                              -plan->rpe_clearance * 1e6, rpe_t)));
+  }
+  plan->status = ProcedureStatus::kPlanned;
+  plan->message.clear();
+}
+
+// Where a phase's samples start in the whole (one sample shared at each joint).
+template <typename F>
+void ForEachPhaseSample(const ProcedurePlan& plan, F&& f) {
+  bool first = true;
+  for (const ProcedurePhase& phase : plan.phases) {
+    if (!phase.plan.ok()) continue;
+    int k = 0;
+    for (const MotionSegment& s : phase.plan.segments) {
+      for (int i = 0; i < s.samples.size(); ++i, ++k) {
+        if (i == 0 && !first) continue;  // the previous segment's last sample
+        f(phase, s, i, k);
+      }
+      first = false;
+    }
+  }
+}
+
+}  // namespace
+
+std::string_view ToString(ProcedureStatus status) {
+  switch (status) {
+    case ProcedureStatus::kPlanned:
+      return "planned";
+    case ProcedureStatus::kCriteriaNotMet:
+      return "criteria_not_met";
+    case ProcedureStatus::kNoIncision:
+      return "no_incision";
+    case ProcedureStatus::kNoTarget:
+      return "no_target";
+    case ProcedureStatus::kUnreachable:
+      return "unreachable";
+    case ProcedureStatus::kPlanFailed:
+      return "plan_failed";
+  }
+  return "unknown";
+}
+
+MotionPlan ProcedurePlan::Combined() const {
+  MotionPlan all;
+  all.status = PlanStatus::kSolved;
+  for (const ProcedurePhase& phase : phases) {
+    if (!phase.plan.ok() && all.ok()) {
+      all.status = phase.plan.status;
+      all.message = phase.name + ": " + phase.plan.message;
+    }
+    for (const MotionSegment& s : phase.plan.segments) {
+      MotionSegment named = s;
+      named.name = phase.name + "/" + s.name;
+      all.segments.push_back(std::move(named));
+    }
+    all.plan_time += phase.plan.plan_time;
+    all.optimize_time += phase.plan.optimize_time;
+    all.validate_time += phase.plan.validate_time;
+    all.total_time += phase.plan.total_time;
+    all.optimizer_iterations += phase.plan.optimizer_iterations;
+    if (all.planner.empty() && phase.plan.planner != "none") all.planner = phase.plan.planner;
+  }
+  if (phases.empty()) {
+    all.status = PlanStatus::kTimeout;
+    all.message = message;
+  }
+  return all;
+}
+
+TrajectorySamples ProcedurePlan::Samples() const { return Combined().Samples(); }
+
+std::vector<double> ProcedurePlan::D5() const {
+  std::vector<double> d5;
+  ForEachPhaseSample(*this, [&](const ProcedurePhase& phase, const MotionSegment&, int, int k) {
+    d5.push_back(phase.d5.empty() ? phase.d5_start : phase.d5[static_cast<std::size_t>(k)]);
+  });
+  return d5;
+}
+
+std::unique_ptr<ProcedurePlan> PlanProcedure(const TaskSpec& task, const DryRunOptions& options) {
+  const Clock::time_point t0 = Clock::now();
+  auto plan = std::make_unique<ProcedurePlan>();
+  plan->task = task;
+  Progress(options, "loading the eye", 0.0);
+  plan->robot = LoadRobotDescription(task.robot);
+  plan->tool = LoadToolDescription(task.tool);
+  Loaded loaded = LoadScan(task, options, plan->tool, &plan->kind);
+  const EyeKind wanted =
+      task.procedure == Procedure::kSubretinalInjection ? EyeKind::kPosterior : EyeKind::kAnterior;
+  if (plan->kind != wanted) {
+    throw std::invalid_argument(fmt::format(
+        "{}: {} needs an {} eye; this one is {}", options.eye.value_or(task.eye).string(),
+        ToString(task.procedure), ToString(wanted), ToString(plan->kind)));
+  }
+  plan->scan = std::move(loaded.scan);
+  plan->timing.load = Seconds(t0);
+
+  Progress(options, "building the anatomy model", 0.25);
+  const Clock::time_point t_model = Clock::now();
+  AnatomyOptions ao;
+  ao.resolution = options.resolution;
+  ao.margins = task.margins;
+  ao.occluders = loaded.occluders;
+  ao.build_octree = options.build_octree;
+  plan->model = std::make_unique<AnatomyModel>(plan->scan, plan->kind, ao);
+  const IncisionPlacement incision = PlaceIncision(task.incision, plan->scan, plan->kind);
+  if (!incision.ok) {
+    Fail(plan.get(), ProcedureStatus::kNoIncision, incision.why);
+    plan->timing.total = Seconds(t0);
+    return plan;
+  }
+  plan->p_M_incision = incision.p_M;
+  if (plan->kind == EyeKind::kPosterior) {
+    const GlobeFit globe = FitGlobe(plan->scan);
+    if (globe.ok) {
+      plan->globe = globe;
+      ao.build_octree = false;
+      plan->path_model = std::make_unique<AnatomyModel>(
+          WidenWithGlobe(plan->scan, globe, plan->p_M_incision, options.globe), plan->kind, ao);
+    }
+  }
+  plan->timing.model = Seconds(t_model);
+
+  const Clock::time_point t_plan = Clock::now();
+  if (task.procedure == Procedure::kSubretinalInjection) {
+    PlanSubretinal(plan.get(), options);
+  } else {
+    Fail(plan.get(), ProcedureStatus::kPlanFailed,
+         "lens extraction's phases are not planned by this release (its sweep geometry is: "
+         "tasks/lens_extraction.h)");
+  }
+  plan->timing.plan = Seconds(t_plan);
+  plan->timing.total = Seconds(t0);
+  Progress(options, "planned", 1.0);
+  return plan;
+}
+
+namespace {
+
+Json Mm(const Eigen::Vector3d& p) { return {p.x() * 1e3, p.y() * 1e3, p.z() * 1e3}; }
+
+}  // namespace
+
+nlohmann::ordered_json ProcedureReport(const ProcedurePlan& plan,
+                                       const std::string& trajectory_file) {
+  Json j;
+  j["status"] = std::string(ToString(plan.status));
+  j["message"] = plan.message;
+  j["procedure"] = std::string(ToString(plan.task.procedure));
+  j["task"] = plan.task.file.string();
+  j["incision_M_mm"] = Mm(plan.p_M_incision);
+  j["port_radius_mm"] = plan.port_radius * 1e3;
+  if (plan.globe) {
+    j["globe"] = {{"centre_M_mm", Mm(plan.globe->centre_M())},
+                  {"radius_mm", plan.globe->radius * 1e3},
+                  {"rms_residual_um", plan.globe->rms_residual * 1e6},
+                  {"retina_thickness_um", plan.globe->retina_thickness * 1e6}};
+  }
+  j["reach"] = {{"targets", plan.reach.targets},
+                {"reachable", plan.reach.reachable},
+                {"worst_miss_mm", plan.reach.worst_miss * 1e3},
+                {"summary", plan.reach.Summary()}};
+  if (plan.subretinal && plan.subretinal->ok) {
+    const SubretinalGeometry& g = *plan.subretinal;
+    j["geometry"] = {{"axis_M", {g.axis_M.x(), g.axis_M.y(), g.axis_M.z()}},
+                     {"ilm_M_mm", Mm(g.p_M_ilm)},
+                     {"rpe_M_mm", Mm(g.p_M_rpe)},
+                     {"retina_thickness_um", g.retina_thickness * 1e6},
+                     {"pre_injection_M_mm", Mm(g.p_M_pre_injection)},
+                     {"final_M_mm", Mm(g.p_M_final)},
+                     {"near_field_steps", g.near_field_steps}};
+  }
+  if (plan.subretinal_criteria) {
+    const SubretinalCriteria& c = *plan.subretinal_criteria;
+    j["criteria"] = {{"depth_error_um", c.depth_error * 1e6},
+                     {"depth_tolerance_um", 5.0},
+                     {"lateral_error_um", c.lateral_error * 1e6},
+                     {"in_retina", c.in_retina},
+                     {"tip_rpe_clearance_um", c.rpe_clearance * 1e6},
+                     {"end_face_rpe_clearance_um", plan.rpe_clearance * 1e6},
+                     {"met", c.Met() && plan.rpe_clearance > 0.0}};
+  } else {
+    j["criteria"] = nullptr;
+  }
+  const PlanningProblem* any = nullptr;
+  for (const ProcedurePhase& p : plan.phases) {
+    if (p.problem && any == nullptr) any = &*p.problem;
+  }
+  j["plan"] = any != nullptr ? PlanReport(*any, plan.Combined(), trajectory_file) : Json(nullptr);
+  Json phases = Json::array();
+  for (const ProcedurePhase& p : plan.phases) {
+    Json e;
+    e["name"] = p.name;
+    e["status"] = std::string(ToString(p.plan.status));
+    e["duration_s"] = p.plan.duration();
+    e["tip_speed_limit_mm_s"] = p.max_tip_speed * 1e3;
+    e["max_tip_speed_mm_s"] = p.tip_speed * 1e3;
+    e["d5_mm"] = {(p.d5.empty() ? p.d5_start : p.d5.front()) * 1e3,
+                  (p.d5.empty() ? p.d5_start : p.d5.back()) * 1e3};
+    e["aspiration_ml_min"] = p.aspiration * 6e7;
+    e["plan"] = p.problem ? PlanReport(*p.problem, p.plan, trajectory_file) : Json(nullptr);
+    phases.push_back(std::move(e));
+  }
+  j["phases"] = phases;
+  j["timing_s"] = {{"load", plan.timing.load},
+                   {"model", plan.timing.model},
+                   {"plan", plan.timing.plan},
+                   {"total", plan.timing.total}};
+  return j;
+}
+
+std::vector<std::filesystem::path> WriteProcedureFiles(const ProcedurePlan& plan,
+                                                       const std::filesystem::path& dir) {
+  std::error_code error;
+  std::filesystem::create_directories(dir, error);
+  if (error) throw std::runtime_error("cannot create " + dir.string() + ": " + error.message());
+  std::vector<std::filesystem::path> files;
+  const PlanningProblem* any = nullptr;
+  for (const ProcedurePhase& p : plan.phases) {
+    if (p.problem && any == nullptr) any = &*p.problem;
+  }
+  const TrajectorySamples samples = plan.Samples();
+  PictureOptions pictures;
+  pictures.bscans = 0;
+  pictures.prefix = "plan";
+  const bool planned =
+      plan.status == ProcedureStatus::kPlanned || plan.status == ProcedureStatus::kCriteriaNotMet;
+  if (planned && any != nullptr && samples.size() > 0) {
+    const std::filesystem::path csv = dir / "trajectory.csv";
+    WriteTrajectoryCsv(*any, samples, csv, plan.D5());
+    files.push_back(csv);
+    for (int k = 0; k < samples.size(); k += 10) {
+      pictures.overlay.path_M.push_back(any->ToolPose(samples.q.col(k)).translation());
+    }
+  }
+  pictures.overlay.points_M.emplace_back(plan.p_M_incision, "incision");
+  if (plan.subretinal && plan.subretinal->ok) {
+    pictures.overlay.points_M.emplace_back(plan.subretinal->p_M_pre_injection, "pre-injection");
+    pictures.overlay.points_M.emplace_back(plan.subretinal->p_M_final, "target");
+    pictures.rows_through_M.push_back(plan.subretinal->p_M_final);
+  }
+  for (const auto& f : WriteAnatomyPictures(*plan.model, dir, pictures)) files.push_back(f);
+  if (plan.path_model) {
+    pictures.prefix = "globe";
+    pictures.rows_through_M.push_back(plan.p_M_incision);
+    for (const auto& f : WriteAnatomyPictures(*plan.path_model, dir, pictures)) {
+      files.push_back(f);
+    }
+  }
+  if (plan.model->octree() != nullptr) {
+    WriteOcTreeFile(*plan.model, dir / "anatomy.bt");
+    files.push_back(dir / "anatomy.bt");
+  }
+  const std::filesystem::path report = dir / "report.json";
+  Json j = ProcedureReport(plan, "trajectory.csv");
+  Json list = Json::array();
+  for (const auto& f : files) list.push_back(f.filename().string());
+  list.push_back("report.json");
+  j["files"] = list;
+  WriteTextFileAtomically(report, j.dump(2) + "\n");
+  files.push_back(report);
+  return files;
+}
+
+}  // namespace sclera

@@ -1,0 +1,133 @@
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "engine/planning/motion_planner.h"
+#include "engine/planning/planning_problem.h"
+#include "geometry/anatomy/anatomy_model.h"
+#include "geometry/anatomy/collision.h"
+#include "geometry/anatomy/tool_description.h"
+#include "geometry/kinematics/calibrated_arm.h"
+#include "geometry/robot/robot_description.h"
+#include "tasks/docking.h"
+#include "tasks/globe.h"
+#include "tasks/subretinal_injection.h"
+#include "tasks/task_file.h"
+
+namespace sclera {
+
+/// How a procedure's dry run ends.
+enum class ProcedureStatus {
+  kPlanned,         ///< every phase planned and validated, and the success criteria hold
+  kCriteriaNotMet,  ///< every phase planned and validated, but a success criterion fails
+  kNoIncision,      ///< the incision cannot be placed on this eye
+  kNoTarget,        ///< the target cannot be placed (no retina there, too thin, no lens)
+  kUnreachable,     ///< a target lies outside the docked arm's reach
+  kPlanFailed,      ///< a phase found no valid motion
+};
+/// "planned", "criteria_not_met", "no_incision", "no_target", "unreachable", "plan_failed".
+[[nodiscard]] std::string_view ToString(ProcedureStatus status);
+
+/// One phase of a procedure: its validated motion (segments in order, against the phase's
+/// problem) and what the tool's function does meanwhile.
+struct ProcedurePhase {
+  std::string name;  ///< "approach", "near_field", "inject", "retract", …
+  /// The problem the phase was planned and validated on (its checker's obstacles are the
+  /// phase's: the near field's exclude the retina it enters).
+  std::optional<PlanningProblem> problem;
+  MotionPlan plan;
+  /// d5 at each of the phase's samples (MotionPlan::Samples) [m]; empty: held at `d5_start`.
+  std::vector<double> d5;
+  double d5_start = 0.0;
+  double aspiration = 0.0;     ///< [m³/s] while the phase runs
+  double max_tip_speed = 0.0;  ///< the task's limit for it [m/s]
+  double tip_speed = 0.0;      ///< the fastest the tip moves in it [m/s]
+};
+
+/// How a dry run goes.
+struct DryRunOptions {
+  std::optional<std::filesystem::path> eye;  ///< instead of the task's eye
+  int volume = 0;                            ///< which volume of the recorded eye
+  double resolution = 20e-6;                 ///< of the occupancy tree [m]
+  bool build_octree = true;                  ///< for the `.bt` file
+  GlobeOptions globe;
+  /// Told what is being done and how far along it is (0…1), from the calling thread.
+  std::function<void(std::string_view step, double fraction)> progress;
+};
+
+/// A procedure planned on a recorded eye (`sclera plan`): everything the plan was made from
+/// (the eye's anatomy, the docked arm, the tool, the checkers), the phases and the criteria.
+/// Not copyable (the problems point into it).
+struct ProcedurePlan {
+  TaskSpec task;
+  ProcedureStatus status = ProcedureStatus::kPlanFailed;
+  std::string message;  ///< why, when not planned
+
+  RobotDescription robot;
+  ToolDescription tool;
+  std::unique_ptr<CalibratedArm> arm;
+  EyeKind kind = EyeKind::kPosterior;
+  GeometricScan scan;
+  /// The scan's own model: the near field, the criteria, the pictures and the `.bt`.
+  std::unique_ptr<AnatomyModel> model;
+  /// The model the tool travels in from the incision: the scan widened over the globe (a
+  /// posterior eye whose fundus fits a globe), else the scan's own.
+  std::unique_ptr<AnatomyModel> path_model;
+  std::optional<GlobeFit> globe;
+  std::unique_ptr<ToolCollisionChecker> far_checker, near_checker;
+  Eigen::Vector3d p_M_incision = Eigen::Vector3d::Zero();
+  double port_radius = 0.0;  ///< the wound exempting the shaft [m]
+  bool stage_dofs = false;
+  ReachReport reach;
+
+  std::vector<ProcedurePhase> phases;
+  std::optional<SubretinalGeometry> subretinal;
+  std::optional<SubretinalCriteria> subretinal_criteria;
+  /// The tool's least clearance to the choroid over the near field, at the tip's end face [m].
+  double rpe_clearance = 0.0;
+  struct Timing {
+    double load = 0.0, segment = 0.0, model = 0.0, plan = 0.0, total = 0.0;  ///< [s]
+  } timing;
+
+  ProcedurePlan() = default;
+  ProcedurePlan(const ProcedurePlan&) = delete;
+  ProcedurePlan& operator=(const ProcedurePlan&) = delete;
+
+  [[nodiscard]] bool ok() const { return status == ProcedureStatus::kPlanned; }
+  /// All phases' samples in one, times running on.
+  [[nodiscard]] TrajectorySamples Samples() const;
+  /// d5 at each of Samples() [m].
+  [[nodiscard]] std::vector<double> D5() const;
+  /// All phases' segments as one motion plan (for the planning report's whole-plan figures).
+  [[nodiscard]] MotionPlan Combined() const;
+};
+
+/// The dry run of a task (README "Dry run"): loads the eye, segments it, builds the anatomy
+/// model, places the incision and the procedure's targets, docks the arm and checks its reach,
+/// then plans, optimizes and validates every phase at 1 kHz. Expected failures are statuses with
+/// a message, not exceptions.
+/// @throws SchemaError, VolumeFileError or std::runtime_error for files that cannot be read.
+[[nodiscard]] std::unique_ptr<ProcedurePlan> PlanProcedure(const TaskSpec& task,
+                                                           const DryRunOptions& options = {});
+
+/// The dry run's report: status, message, procedure, incision, reach, the criteria, the whole
+/// plan's figures (PlanReport over every phase's segments) and one entry per phase.
+[[nodiscard]] nlohmann::ordered_json ProcedureReport(const ProcedurePlan& plan,
+                                                     const std::string& trajectory_file);
+
+/// Writes the dry run's files into `dir` (created when missing): `trajectory.csv` (all phases,
+/// 1 kHz, d5 as the tool's function moves it), `report.json`, pictures of the anatomy with the
+/// planned tip path (`plan_bscan_<j>.png`, `plan_enface.png`; for a widened posterior eye also
+/// `globe_*.png`) and `anatomy.bt`. Returns the files written.
+std::vector<std::filesystem::path> WriteProcedureFiles(const ProcedurePlan& plan,
+                                                       const std::filesystem::path& dir);
+
+}  // namespace sclera
