@@ -85,6 +85,9 @@ GlobeFit FitGlobe(const GeometricScan& scan) {
       std::nth_element(thickness.begin(), thickness.begin() + thickness.size() / 2,
                        thickness.end());
       fit.retina_thickness = thickness[thickness.size() / 2];
+      std::nth_element(thickness.begin(), thickness.begin() + thickness.size() / 50,
+                       thickness.end());
+      fit.thinnest_retina = thickness[thickness.size() / 50];
     }
   }
   fit.ok = true;
@@ -176,9 +179,13 @@ GeometricScan WidenWithGlobe(const GeometricScan& scan, const GlobeFit& globe,
                               : SurfaceDepthInA(scan, *s, x, y);
         };
         const double I = seen(seen_ilm), P = seen(seen_rpe), B = seen(&seen_bottom);
-        ilm.z[n] = static_cast<float>(I - z_window);
-        rpe.z[n] = static_cast<float>(P - z_window);
-        out.bottom[n] = static_cast<float>(B - z_window);
+        // Where it saw no ILM, the vitreous the prior holds ends at the scan's window (the
+        // column's ilm there, with no RPE below it): beneath, nothing is known.
+        ilm.z[n] = static_cast<float>((std::isfinite(I) ? I : 0.0) - z_window);
+        const double thinnest = globe.thinnest_retina > 0.0 ? globe.thinnest_retina : NAN;
+        rpe.z[n] = static_cast<float>((std::isfinite(P) || !std::isfinite(I) ? P : I + thinnest) -
+                                      z_window);
+        out.bottom[n] = static_cast<float>((std::isfinite(P) ? B : NAN) - z_window);
       } else {
         ilm.z[n] = static_cast<float>(c.z() + half - z_window);
       }

@@ -43,6 +43,7 @@ struct GlobeFit {
   double max_residual = 0.0;
   int samples = 0;
   double retina_thickness = 0.0;  ///< median RPE − ILM along z_A [m]
+  double thinnest_retina = 0.0;   ///< the 2nd percentile of RPE − ILM [m]
   [[nodiscard]] Eigen::Vector3d centre_M() const { return X_MA * centre_A; }
 };
 
@@ -62,7 +63,11 @@ struct GlobeFit {
 /// The scan widened over the globe for planning from a pars plana incision. Its grid covers the
 /// globe at `spacing`, its window's top (z = 0 of its frame A', A moved along z_A) lies at the
 /// incision's depth. Where the scan saw the fundus, its surfaces are resampled (bilinearly,
-/// NaN where any node about a point is missing); elsewhere the prior: the vitreous begins at
+/// NaN where any node about a point is missing; where the scan found no ILM the vitreous ends
+/// at the scan's own window, unknown beneath; where it found the ILM but no RPE, the retina is
+/// taken as thick as the scan's thinnest (its 2nd percentile), unknown beneath: the path's
+/// model, in which the near field's shaft is checked, while the tip is kept from the scan's own
+/// unknown); elsewhere the prior: the vitreous begins at
 /// the globe's front wall (`window_top`) and ends `uncertainty` inside the fitted ILM, beyond
 /// which nothing is known; the lens (`lens_posterior`) hangs from the window within its radius.
 /// Nodes with no vitreous in the prior are out of view. What AnatomyModel needs for the path

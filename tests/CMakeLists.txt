@@ -49,3 +49,4 @@ sclera_test(tasks_tests
   SOURCES tasks/docking_test.cc tasks/globe_test.cc tasks/incision_test.cc tasks/lens_extraction_test.cc
     tasks/subretinal_injection_test.cc tasks/task_file_test.cc support/synthetic_scan.cc
   LIBS sclera::tasks)
+include(${CMAKE_CURRENT_SOURCE_DIR}/procedures.cmake OPTIONAL)

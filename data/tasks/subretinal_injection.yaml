@@ -1,10 +1,11 @@
-# Subretinal injection on the shipped recorded posterior eye: a bleb under the retina at a point
-# of the en-face view, approached from a pars plana incision on the nasal side.
+# Subretinal injection on the shipped recorded posterior eye (no instrument in it): a bleb under
+# the retina at a point of the en-face view, approached from a pars plana incision on the nasal
+# side. `scripts/sclera` plans it (a dry run): `sclera plan data/tasks/subretinal_injection.yaml`.
 #
 # Every quantity carries its unit; paths are relative to this file. README "Task file" lists
 # every field, its range and its default.
 procedure: subretinal_injection
-eye: ../eyes/posterior_tool
+eye: ../eyes/posterior
 robot: ../robots/iriss2.yaml
 arm: right
 calibration: nominal            # or a calibration file from `sclera calibrate --out`

@@ -50,9 +50,16 @@ int RunPlan(const PlanCliOptions& o, std::ostream& out, std::ostream& err) {
     double duration = 0.0;
     for (const ProcedurePhase& p : plan->phases) {
       duration += p.plan.duration();
-      out << fmt::format("  {:<11} {:>8.2f} s  {}  tip up to {:.3f} mm/s (limit {:.3f})\n", p.name,
-                         p.plan.duration(), ToString(p.plan.status), p.tip_speed * 1e3,
-                         p.max_tip_speed * 1e3);
+      const std::string motion = p.max_tip_speed > 0.0
+                                     ? fmt::format("tip up to {:.3f} mm/s (limit {:.3f})",
+                                                   p.tip_speed * 1e3, p.max_tip_speed * 1e3)
+                                     : std::string("arm held");
+      const std::string d5 =
+          !p.d5.empty() && p.d5.back() != p.d5.front()
+              ? fmt::format(", d5 {:.3f} → {:.3f} mm", p.d5.front() * 1e3, p.d5.back() * 1e3)
+              : std::string();
+      out << fmt::format("  {:<11} {:>8.2f} s  {}  {}{}\n", p.name, p.plan.duration(),
+                         ToString(p.plan.status), motion, d5);
     }
     if (plan->subretinal_criteria) {
       const SubretinalCriteria& c = *plan->subretinal_criteria;

@@ -268,8 +268,9 @@ void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
   TissueSet near_obstacles = TissueSet::Obstacles();
   near_obstacles.erase(Tissue::kRetina);
   near_obstacles.erase(Tissue::kChoroid);
-  plan->near_checker =
-      std::make_unique<ToolCollisionChecker>(path_model, plan->tool, port, near_obstacles);
+  plan->near_checker = std::make_unique<ToolCollisionChecker>(
+      plan->near_path_model ? *plan->near_path_model : path_model, plan->tool, port,
+      near_obstacles);
 
   // The start: the tool through the wound, the arm at the middle of its ranges (the docking
   // points it at the targets), else on the injection's axis.
@@ -529,8 +530,11 @@ std::unique_ptr<ProcedurePlan> PlanProcedure(const TaskSpec& task, const DryRunO
     if (globe.ok) {
       plan->globe = globe;
       ao.build_octree = false;
-      plan->path_model = std::make_unique<AnatomyModel>(
-          WidenWithGlobe(plan->scan, globe, plan->p_M_incision, options.globe), plan->kind, ao);
+      const GeometricScan wide =
+          WidenWithGlobe(plan->scan, globe, plan->p_M_incision, options.globe);
+      plan->path_model = std::make_unique<AnatomyModel>(wide, plan->kind, ao);
+      ao.margins[static_cast<int>(Tissue::kUnknown)] = 0.0;
+      plan->near_path_model = std::make_unique<AnatomyModel>(wide, plan->kind, ao);
     }
   }
   plan->timing.model = Seconds(t_model);

@@ -81,6 +81,9 @@ struct ProcedurePlan {
   /// The model the tool travels in from the incision: the scan widened over the globe (a
   /// posterior eye whose fundus fits a globe), else the scan's own.
   std::unique_ptr<AnatomyModel> path_model;
+  /// The same for the near field: the unknown's margin 0 (the tip works beside tissue within a
+  /// margin; it must not touch what the scan did not see), the other margins the task's.
+  std::unique_ptr<AnatomyModel> near_path_model;
   std::optional<GlobeFit> globe;
   std::unique_ptr<ToolCollisionChecker> far_checker, near_checker;
   Eigen::Vector3d p_M_incision = Eigen::Vector3d::Zero();

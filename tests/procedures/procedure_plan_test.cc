@@ -1,0 +1,183 @@
+#include "engine/procedures/procedure_plan.h"
+
+#include <cmath>
+#include <fstream>
+#include <numbers>
+#include <random>
+#include <regex>
+#include <sstream>
+
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include "geometry/oct/eye_phantom.h"
+#include "geometry/oct/recorded_eye.h"
+#include "tests/support/test_data.h"
+
+namespace sclera {
+namespace {
+
+constexpr double kMm = 1e-3, kUm = 1e-6;
+
+// A true surface of the phantom at (x, y) of M, bilinear over its lateral samples: z in M.
+double TrueDepth(const Phantom& phantom, const std::string& label, double x, double y) {
+  for (const SurfaceTruth& s : phantom.surfaces) {
+    if (s.label != label) continue;
+    const HeightMap& h = s.geometric;
+    const Eigen::Matrix2d D = h.directions.topRows<2>();
+    const Eigen::Vector2d ij = D.inverse() * (Eigen::Vector2d(x, y) - h.origin.head<2>());
+    const auto i = static_cast<std::int64_t>(std::floor(ij.x()));
+    const auto j = static_cast<std::int64_t>(std::floor(ij.y()));
+    if (i < 0 || j < 0 || i + 1 >= h.sizes[0] || j + 1 >= h.sizes[1]) return NAN;
+    const double fu = ij.x() - i, fv = ij.y() - j;
+    const double z = (1 - fv) * ((1 - fu) * h.at(i, j) + fu * h.at(i + 1, j)) +
+                     fv * ((1 - fu) * h.at(i, j + 1) + fu * h.at(i + 1, j + 1));
+    return h.origin.z() + z;
+  }
+  return NAN;
+}
+
+std::string TaskText(const std::filesystem::path& eye, const std::filesystem::path& robot,
+                     double azimuth_deg, double from_limbus_mm, double x_mm, double y_mm,
+                     const std::string& work_speed) {
+  const std::filesystem::path data = test::DataDir();
+  return fmt::format(R"(procedure: subretinal_injection
+eye: {}
+robot: {}
+arm: right
+calibration: nominal
+tool: {}
+incision: {{site: pars_plana, azimuth: {} deg, from_limbus: {} mm}}
+speeds: {{work: {}}}
+subretinal_injection:
+  target: {{en_face: [{} mm, {} mm]}}
+  injection: {{stroke: 0.1 mm, speed: 0.05 mm/s, hold: 2 s}}
+)",
+                     eye.string(), robot.string(),
+                     (data / "tools" / "nanocannula_48g.yaml").string(), azimuth_deg,
+                     from_limbus_mm, work_speed, x_mm, y_mm);
+}
+
+TaskSpec Task(const std::string& text, const std::string& label) {
+  return ParseTaskFile(text, label, test::TempDir("task_" + label));
+}
+
+// Seeded synthetic posterior eyes (50 over the shards), each with its own incision azimuth
+// and distance from the limbus and its own target: every plan is valid, every criterion holds
+// in the model, and against the phantom's truth the final tip lies between the true ILM and
+// the true RPE. At most two eyes in ten may be refused, each for a reason it gives (of these
+// 50, two are: seed 7002 for unseen tissue beside the target, 7046 for reach). The near field steps
+// at 0.1 mm/s (not the default 20 µm/s) to keep the suite's time: the steps and their checks are
+// the same, only fewer samples lie between them.
+class SubretinalOnSeededEyes : public testing::TestWithParam<int> {};
+
+TEST_P(SubretinalOnSeededEyes, PlansValidMotionsThatMeetTheCriteria) {
+  const int shard = GetParam();
+  int refused = 0;
+  for (int k = 0; k < 10; ++k) {
+    const std::uint64_t seed = 7000 + 10 * shard + k;
+    SCOPED_TRACE(fmt::format("seed {}", seed));
+    PhantomOptions po;
+    po.kind = EyeKind::kPosterior;
+    po.seed = seed;
+    const Phantom phantom = MakePhantom(po);
+    const std::filesystem::path eye = test::TempDir(fmt::format("eye_{}", seed)) / "eye";
+    WritePhantomEye(phantom, eye, "seeded posterior eye");
+    std::mt19937_64 rng(seed);
+    std::uniform_real_distribution<double> azimuth(0.0, 360.0), from_limbus(3.0, 4.0),
+        lateral(-1.5, 1.5);
+    const double x = lateral(rng), y = lateral(rng);
+    const TaskSpec task = Task(
+        TaskText(eye, test::Iriss2RobotFile(), azimuth(rng), from_limbus(rng), x, y, "0.1 mm/s"),
+        fmt::format("seeded_{}", seed));
+    DryRunOptions options;
+    options.build_octree = false;
+    const std::unique_ptr<ProcedurePlan> plan = PlanProcedure(task, options);
+    if (plan->status != ProcedureStatus::kPlanned) {
+      // Two refusals are allowed, each for a reason the eye gives: the segmentation left a
+      // column without a convincing ILM next to the target (the model calls it unknown, and the
+      // near field will not pass within the unknown's margin of it); or a large globe puts the
+      // target beyond the insertion's 25 mm from the pars plana (said before any planning).
+      // Anything else fails; the dry run's files are kept for a person to look at.
+      const std::filesystem::path out = eye.parent_path() / "plan";
+      WriteProcedureFiles(*plan, out);
+      const bool unseen = std::regex_search(
+          plan->message, std::regex(R"(^near field: validation: .* unknown clearance)"));
+      const bool unreachable =
+          plan->status == ProcedureStatus::kUnreachable &&
+          std::regex_search(plan->message,
+                            std::regex(R"(of 2 targets out of reach; the worst [0-9.]+ mm)"));
+      EXPECT_TRUE(unseen || unreachable) << plan->message << " (files in " << out.string() << ")";
+      ++refused;
+      continue;
+    }
+    ASSERT_EQ(plan->phases.size(), 4u);
+    for (const ProcedurePhase& phase : plan->phases) {
+      ASSERT_TRUE(phase.plan.ok()) << phase.name << ": " << phase.plan.message;
+      for (const MotionSegment& s : phase.plan.segments) {
+        EXPECT_TRUE(s.validation.valid) << phase.name << "/" << s.name;
+        EXPECT_LE(s.validation.max_rcm_error, task.planner.rcm_bound);
+      }
+      if (phase.max_tip_speed > 0.0) {
+        EXPECT_LE(phase.tip_speed, phase.max_tip_speed * (1 + 1e-6)) << phase.name;
+      }
+    }
+    // In the model.
+    ASSERT_TRUE(plan->subretinal_criteria.has_value());
+    const SubretinalCriteria& c = *plan->subretinal_criteria;
+    EXPECT_LE(std::abs(c.depth_error), 5 * kUm);
+    EXPECT_TRUE(c.in_retina);
+    EXPECT_GT(plan->rpe_clearance, 0.0);
+    // The near field ends still; its last sample is where the criteria were judged.
+    const ProcedurePhase& near = plan->phases[1];
+    const TrajectorySamples& ns = near.plan.segments.back().samples;
+    const Eigen::Vector3d tip = near.problem->ToolPose(ns.q.col(ns.size() - 1)).translation();
+    EXPECT_LT((tip - plan->subretinal->p_M_final).norm(), 5 * kUm);
+    EXPECT_LT(ns.v.col(ns.size() - 1).norm(), 1e-9);
+    // Against the truth: between the true ILM and the true RPE (segmentation's error is what
+    // separates the model from it).
+    const double ilm = TrueDepth(phantom, "ilm", tip.x(), tip.y());
+    const double rpe = TrueDepth(phantom, "rpe", tip.x(), tip.y());
+    ASSERT_TRUE(std::isfinite(ilm) && std::isfinite(rpe));
+    EXPECT_GT(tip.z(), ilm);
+    EXPECT_LT(tip.z(), rpe);
+    // The whole motion ends where it began, the plunger through its stroke.
+    const std::vector<double> d5 = plan->D5();
+    ASSERT_EQ(static_cast<int>(d5.size()), plan->Samples().size());
+    EXPECT_DOUBLE_EQ(d5.front(), 0.0);
+    EXPECT_NEAR(d5.back(), 0.1 * kMm, 1e-12);
+  }
+  EXPECT_LE(refused, 2) << "of 10 eyes";
+}
+
+INSTANTIATE_TEST_SUITE_P(Shards, SubretinalOnSeededEyes, testing::Range(0, 5));
+
+// A robot whose insertion stops at 15 mm cannot reach the fundus from the pars plana: the dry
+// run ends before any planning, saying by how much.
+TEST(Subretinal, AnUnreachableTargetEndsWithItsReason) {
+  PhantomOptions po;
+  po.kind = EyeKind::kPosterior;
+  po.seed = 3;
+  const Phantom phantom = MakePhantom(po);
+  const std::filesystem::path dir = test::TempDir("unreachable");
+  WritePhantomEye(phantom, dir / "eye", "posterior eye");
+  std::ifstream in(test::Iriss2RobotFile());
+  std::stringstream text;
+  text << in.rdbuf();
+  const std::string shorter =
+      std::regex_replace(text.str(), std::regex(R"(\n    max: 25 mm)"), "\n    max: 15 mm");
+  ASSERT_NE(shorter, text.str());
+  std::ofstream(dir / "short.yaml") << shorter;
+  const TaskSpec task =
+      Task(TaskText(dir / "eye", dir / "short.yaml", 180.0, 3.5, 0.0, 0.0, "20 um/s"), "short");
+  const std::unique_ptr<ProcedurePlan> plan = PlanProcedure(task);
+  EXPECT_EQ(plan->status, ProcedureStatus::kUnreachable);
+  EXPECT_TRUE(std::regex_search(
+      plan->message,
+      std::regex(R"(2 of 2 targets out of reach; the worst [0-9.]+ mm beyond the tip's reach)")))
+      << plan->message;
+  EXPECT_TRUE(plan->phases.empty());
+}
+
+}  // namespace
+}  // namespace sclera
