@@ -182,6 +182,45 @@ Loaded LoadScan(const TaskSpec& task, const DryRunOptions& options, const ToolDe
   return out;
 }
 
+// Bridges the short gaps of a surface: along each grid row, then each column, a run of absent
+// nodes no longer than `max_gap` between two present ones (all in view) gets the straight line
+// between them. Returns the nodes filled.
+std::int64_t BridgeGaps(GeometricScan* scan, const std::string& label, double max_gap) {
+  GeometricSurface* s = nullptr;
+  for (GeometricSurface& candidate : scan->surfaces) {
+    if (candidate.label == label) s = &candidate;
+  }
+  if (s == nullptr) return 0;
+  const LateralGrid& g = scan->grid;
+  std::int64_t filled = 0;
+  const auto pass = [&](std::int64_t lines, std::int64_t length, double spacing, auto&& node) {
+    const auto longest = static_cast<std::int64_t>(std::floor(max_gap / spacing));
+    for (std::int64_t l = 0; l < lines; ++l) {
+      std::int64_t last = -1;  // the last present node along the line
+      for (std::int64_t k = 0; k < length; ++k) {
+        const std::int64_t n = node(l, k);
+        if (!scan->in_view[n]) {
+          last = -1;
+          continue;
+        }
+        if (!std::isfinite(s->z[n])) continue;
+        if (last >= 0 && k - last > 1 && k - last - 1 <= longest) {
+          const float a = s->z[node(l, last)], b = s->z[n];
+          for (std::int64_t m = last + 1; m < k; ++m) {
+            const float f = static_cast<float>(m - last) / static_cast<float>(k - last);
+            s->z[node(l, m)] = a + f * (b - a);
+            ++filled;
+          }
+        }
+        last = k;
+      }
+    }
+  };
+  pass(g.ny, g.nx, g.dx, [&](std::int64_t j, std::int64_t i) { return g.Index(i, j); });
+  pass(g.nx, g.ny, g.dy, [&](std::int64_t i, std::int64_t j) { return g.Index(i, j); });
+  return filled;
+}
+
 void Fail(ProcedurePlan* plan, ProcedureStatus status, std::string message) {
   plan->status = status;
   plan->message = std::move(message);
@@ -504,10 +543,19 @@ std::unique_ptr<ProcedurePlan> PlanProcedure(const TaskSpec& task, const DryRunO
       task.procedure == Procedure::kSubretinalInjection ? EyeKind::kPosterior : EyeKind::kAnterior;
   if (plan->kind != wanted) {
     throw std::invalid_argument(fmt::format(
-        "{}: {} needs an {} eye; this one is {}", options.eye.value_or(task.eye).string(),
-        ToString(task.procedure), ToString(wanted), ToString(plan->kind)));
+        "{}: {} needs {} eye; this one is {}", options.eye.value_or(task.eye).string(),
+        ToString(task.procedure), wanted == EyeKind::kAnterior ? "an anterior" : "a posterior",
+        ToString(plan->kind)));
   }
   plan->scan = std::move(loaded.scan);
+  // The retina's layers are continuous: a gap the segmentation left in one (no convincing edge
+  // in a few columns, between columns where it found it) is bridged when it is at most
+  // `bridge_gaps` wide; wider gaps stay unknown. The report counts the nodes bridged.
+  if (plan->kind == EyeKind::kPosterior && options.bridge_gaps > 0.0) {
+    for (const char* label : {"ilm", "rpe"}) {
+      plan->bridged += BridgeGaps(&plan->scan, label, options.bridge_gaps);
+    }
+  }
   plan->timing.load = Seconds(t0);
 
   Progress(options, "building the anatomy model", 0.25);
@@ -568,6 +616,7 @@ nlohmann::ordered_json ProcedureReport(const ProcedurePlan& plan,
   j["task"] = plan.task.file.string();
   j["incision_M_mm"] = Mm(plan.p_M_incision);
   j["port_radius_mm"] = plan.port_radius * 1e3;
+  j["bridged_nodes"] = plan.bridged;
   if (plan.globe) {
     j["globe"] = {{"centre_M_mm", Mm(plan.globe->centre_M())},
                   {"radius_mm", plan.globe->radius * 1e3},

@@ -59,6 +59,10 @@ struct DryRunOptions {
   double resolution = 20e-6;                 ///< of the occupancy tree [m]
   bool build_octree = true;                  ///< for the `.bt` file
   GlobeOptions globe;
+  /// Gaps in the ILM and the RPE at most this wide along a grid row or column, between nodes
+  /// where the segmentation found them, are bridged linearly (the layers are continuous); wider
+  /// ones stay unknown [m]. 0: none.
+  double bridge_gaps = 0.12e-3;
   /// Told what is being done and how far along it is (0…1), from the calling thread.
   std::function<void(std::string_view step, double fraction)> progress;
 };
@@ -76,6 +80,7 @@ struct ProcedurePlan {
   std::unique_ptr<CalibratedArm> arm;
   EyeKind kind = EyeKind::kPosterior;
   GeometricScan scan;
+  std::int64_t bridged = 0;  ///< surface nodes bridged (DryRunOptions::bridge_gaps)
   /// The scan's own model: the near field, the criteria, the pictures and the `.bt`.
   std::unique_ptr<AnatomyModel> model;
   /// The model the tool travels in from the incision: the scan widened over the globe (a

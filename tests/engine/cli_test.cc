@@ -8,6 +8,7 @@
 #include <iomanip>
 #include <map>
 #include <numbers>
+#include <regex>
 #include <set>
 #include <sstream>
 #include <string>
@@ -723,6 +724,91 @@ TEST(Cli, AnatomyBuildRejectsBadResolutions) {
     EXPECT_TRUE(o.out.empty()) << args;
   }
   EXPECT_FALSE(std::filesystem::exists(out));  // nothing written
+}
+
+// The main job: the shipped subretinal task planned on the shipped posterior eye. The report's
+// criteria hold; its trajectory ends back where it began, at rest, the plunger through its
+// stroke; its times run on at 1 kHz.
+TEST(Cli, PlanDryRunsTheShippedSubretinalTask) {
+  const std::filesystem::path dir = test::TempDir("cli_plan") / "plan";
+  const std::filesystem::path task = test::DataDir() / "tasks" / "subretinal_injection.yaml";
+  const Outcome o = RunSclera("plan " + task.string() + " --out " + dir.string() + " --json");
+  ASSERT_EQ(o.exit_code, 0) << o.err << o.out;
+  EXPECT_THAT(o.err, HasSubstr("near field"));  // progress on stderr
+  const Json j = Json::parse(o.out);
+  EXPECT_EQ(j["status"], "planned");
+  EXPECT_EQ(j["procedure"], "subretinal_injection");
+  EXPECT_EQ(j["criteria"]["met"], true);
+  EXPECT_LE(std::abs(j["criteria"]["depth_error_um"].get<double>()), 5.0);
+  EXPECT_EQ(j["criteria"]["in_retina"], true);
+  EXPECT_GT(j["criteria"]["end_face_rpe_clearance_um"].get<double>(), 0.0);
+  EXPECT_EQ(j["reach"]["reachable"], j["reach"]["targets"]);
+  std::vector<std::string> phases;
+  for (const Json& p : j["phases"]) {
+    phases.push_back(p["name"]);
+    EXPECT_EQ(p["status"], "solved") << p["name"];
+  }
+  EXPECT_EQ(phases, (std::vector<std::string>{"approach", "near_field", "inject", "retract"}));
+  EXPECT_EQ(j["plan"]["violations"].size(), 0u);
+  // The near field's steps: at most 1 µm each at no more than 20 µm/s.
+  EXPECT_LE(j["phases"][1]["max_tip_speed_mm_s"].get<double>(), 0.020 * (1 + 1e-6));
+  std::set<std::string> names;
+  for (const Json& f : j["files"])
+    names.insert(std::filesystem::path(f.get<std::string>()).filename());
+  for (const char* name :
+       {"trajectory.csv", "report.json", "plan_enface.png", "globe_enface.png", "anatomy.bt"}) {
+    EXPECT_EQ(names.count(name), 1u) << name;
+  }
+  // The CSV: one row per millisecond, d5 from 0 to the 0.2 mm stroke, d3 back where it began.
+  std::ifstream csv(dir / "trajectory.csv");
+  std::string line;
+  std::getline(csv, line);
+  EXPECT_EQ(line.substr(0, 48), "t_s,theta1_deg,theta2_deg,d3_mm,theta4_deg,d5_mm");
+  std::vector<std::vector<double>> rows;
+  while (std::getline(csv, line)) {
+    std::vector<double> row;
+    std::stringstream cells(line);
+    std::string cell;
+    while (std::getline(cells, cell, ',')) row.push_back(std::stod(cell));
+    rows.push_back(row);
+  }
+  ASSERT_GT(rows.size(), 1000u);
+  EXPECT_EQ(static_cast<int>(rows.size()),
+            j["plan"]["samples"].get<int>() - static_cast<int>(j["plan"]["segments"].size()) + 1);
+  for (std::size_t k = 1; k < rows.size(); k += 997) {
+    EXPECT_NEAR(rows[k][0] - rows[k - 1][0], 1e-3, 1e-6) << k;
+  }
+  EXPECT_DOUBLE_EQ(rows.front()[5], 0.0);
+  EXPECT_NEAR(rows.back()[5], 0.2, 1e-9);
+  EXPECT_NEAR(rows.back()[3], rows.front()[3], 1e-6);
+  // The human summary names every phase and the criteria.
+  const Outcome human = RunSclera("plan " + task.string() + " --out " + (dir / "again").string());
+  ASSERT_EQ(human.exit_code, 0) << human.err;
+  EXPECT_THAT(human.out, ContainsRegex("subretinal_injection on posterior: planned"));
+  EXPECT_THAT(human.out, ContainsRegex("near_field .* solved"));
+  EXPECT_THAT(human.out, ContainsRegex("criteria: depth error"));
+}
+
+TEST(Cli, PlanRejectsBadTasksAndEyes) {
+  const std::filesystem::path dir = test::TempDir("cli_plan_bad");
+  const std::filesystem::path task = test::DataDir() / "tasks" / "subretinal_injection.yaml";
+  // A task file with an unknown key: its file, line and column.
+  std::string text = Slurp(task);
+  text.replace(text.find("margins:"), 8, "margin:");
+  std::ofstream(dir / "bad.yaml") << std::regex_replace(text, std::regex(R"(\.\./)"),
+                                                        (test::DataDir() / "").string());
+  const Outcome a =
+      RunSclera("plan " + (dir / "bad.yaml").string() + " --out " + (dir / "out").string());
+  EXPECT_EQ(a.exit_code, 2);
+  EXPECT_THAT(a.err, ContainsRegex(R"(bad\.yaml:[0-9]+:[0-9]+: margin: unknown)")) << a.err;
+  // An anterior eye for a posterior procedure.
+  const Outcome b =
+      RunSclera("plan " + task.string() + " --eye " + EyeDir("anterior_tool").string() + " --out " +
+                (dir / "out2").string());
+  EXPECT_EQ(b.exit_code, 2);
+  EXPECT_THAT(b.err, HasSubstr("subretinal_injection needs a posterior eye; this one is anterior"));
+  const Outcome c = RunSclera("plan " + task.string() + " --out");
+  EXPECT_EQ(c.exit_code, 2);
 }
 
 }  // namespace

@@ -102,7 +102,7 @@ TEST(TaskFile, AnUnknownKeyIsNamedAtItsLine) {
   // Line 15 of the example is "  from_limbus: 3.5 mm"; a misspelt key after it.
   ExpectOne(
       Edited("  from_limbus: 3.5 mm\n", "  from_limbus: 3.5 mm\n  form_limbus: 3 mm\n"),
-      R"(^bad\.yaml:16:3: incision\.form_limbus: unknown field \(expected one of: site, azimuth, from_limbus\))");
+      R"(^bad\.yaml:17:3: incision\.form_limbus: unknown field \(expected one of: site, azimuth, from_limbus\))");
 }
 
 TEST(TaskFile, AMissingFieldIsNamed) {
@@ -117,7 +117,7 @@ TEST(TaskFile, AMissingFieldIsNamed) {
 
 TEST(TaskFile, AMissingOrWrongUnitSaysWhatWasExpected) {
   ExpectOne(Edited("from_limbus: 3.5 mm", "from_limbus: 3.5"),
-            R"(^bad\.yaml:15:16: incision\.from_limbus: .*expected a length \(m, mm, um, nm\))");
+            R"(^bad\.yaml:16:16: incision\.from_limbus: .*expected a length \(m, mm, um, nm\))");
   ExpectOne(Edited("azimuth: 180 deg", "azimuth: 180 mm"), R"(incision\.azimuth: .*an angle)");
   ExpectOne(Edited("work: 20 um/s", "work: 20 um"), R"(speeds\.work: .*a linear speed)");
   ExpectOne(Edited("hold: 10 s", "hold: 10 Hz"),
@@ -146,15 +146,15 @@ TEST(TaskFile, AValueOutOfRangeSaysTheRange) {
 
 TEST(TaskFile, AFileThatDoesNotExistOrDoesNotFitIsNamed) {
   ExpectOne(Edited("tool: ../tools/nanocannula_48g.yaml", "tool: ../tools/nanocannula_49g.yaml"),
-            R"(^bad\.yaml:11:7: tool: '\.\./tools/nanocannula_49g\.yaml' does not exist)");
-  ExpectOne(Edited("eye: ../eyes/posterior_tool", "eye: ../eyes/no_such_eye"),
+            R"(^bad\.yaml:12:7: tool: '\.\./tools/nanocannula_49g\.yaml' does not exist)");
+  ExpectOne(Edited("eye: ../eyes/posterior", "eye: ../eyes/no_such_eye"),
             R"(eye: .* does not exist)");
   ExpectOne(Edited("arm: right", "arm: middle"),
             R"(arm: 'middle' is not an arm of iriss2\.yaml \(it has: left, right\))");
   // The I/A handpiece aspirates; it cannot inject.
   ExpectOne(Edited("tool: ../tools/nanocannula_48g.yaml", "tool: ../tools/ia_handpiece.yaml"),
             R"(tool: 'ia_handpiece' does not inject)");
-  ExpectOne(Edited("eye: ../eyes/posterior_tool", "eye: ../eyes/anterior_tool"),
+  ExpectOne(Edited("eye: ../eyes/posterior", "eye: ../eyes/anterior_tool"),
             R"(eye: is an anterior eye; subretinal_injection needs a posterior one)");
   ExpectOne(Edited("calibration: nominal", "calibration: ../robots/iriss2.yaml"),
             R"(calibration: is not a valid calibration file)");
