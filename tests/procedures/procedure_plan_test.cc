@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <iostream>
 #include <numbers>
 #include <random>
 #include <regex>
@@ -65,8 +66,8 @@ TaskSpec Task(const std::string& text, const std::string& label) {
 // Seeded synthetic posterior eyes (50 over the shards), each with its own incision azimuth
 // and distance from the limbus and its own target: every plan is valid, every criterion holds
 // in the model, and against the phantom's truth the final tip lies between the true ILM and
-// the true RPE. At most two eyes in ten may be refused, each for a reason it gives (of these
-// 50, two are: seed 7002 for unseen tissue beside the target, 7046 for reach). The near field steps
+// the true RPE. At most one eye in ten may be refused, for a reason it gives (of these 50, one
+// is: seed 7046, for reach). The near field steps
 // at 0.1 mm/s (not the default 20 µm/s) to keep the suite's time: the steps and their checks are
 // the same, only fewer samples lie between them.
 class SubretinalOnSeededEyes : public testing::TestWithParam<int> {};
@@ -108,6 +109,7 @@ TEST_P(SubretinalOnSeededEyes, PlansValidMotionsThatMeetTheCriteria) {
           std::regex_search(plan->message,
                             std::regex(R"(of 2 targets out of reach; the worst [0-9.]+ mm)"));
       EXPECT_TRUE(unseen || unreachable) << plan->message << " (files in " << out.string() << ")";
+      std::cout << "seed " << seed << " refused: " << plan->message << "\n";
       ++refused;
       continue;
     }
@@ -147,7 +149,7 @@ TEST_P(SubretinalOnSeededEyes, PlansValidMotionsThatMeetTheCriteria) {
     EXPECT_DOUBLE_EQ(d5.front(), 0.0);
     EXPECT_NEAR(d5.back(), 0.1 * kMm, 1e-12);
   }
-  EXPECT_LE(refused, 2) << "of 10 eyes";
+  EXPECT_LE(refused, 1) << "of 10 eyes";
 }
 
 INSTANTIATE_TEST_SUITE_P(Shards, SubretinalOnSeededEyes, testing::Range(0, 5));
