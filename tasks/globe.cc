@@ -52,7 +52,7 @@ GlobeFit FitGlobe(const GeometricScan& scan) {
     fit.why = fmt::format("only {} ILM samples (at least 100 are needed)", finite);
     return fit;
   }
-  const std::int64_t stride = std::max<std::int64_t>(1, finite / 20000);
+  const std::int64_t stride = std::max<std::int64_t>(1, (finite + 19999) / 20000);
   std::vector<Eigen::Vector3d> points;
   std::int64_t k = 0;
   for (std::int64_t n = 0; n < g.size(); ++n) {
@@ -183,9 +183,11 @@ GeometricScan WidenWithGlobe(const GeometricScan& scan, const GlobeFit& globe,
         // column's ilm there, with no RPE below it): beneath, nothing is known.
         ilm.z[n] = static_cast<float>((std::isfinite(I) ? I : 0.0) - z_window);
         const double thinnest = globe.thinnest_retina > 0.0 ? globe.thinnest_retina : NAN;
-        rpe.z[n] = static_cast<float>((std::isfinite(P) || !std::isfinite(I) ? P : I + thinnest) -
-                                      z_window);
-        out.bottom[n] = static_cast<float>((std::isfinite(P) ? B : NAN) - z_window);
+        // Without an ILM nothing below the window is known, whatever else was found.
+        const double R = std::isfinite(I) ? (std::isfinite(P) ? P : I + thinnest) : NAN;
+        rpe.z[n] = static_cast<float>(R - z_window);
+        out.bottom[n] =
+            static_cast<float>((std::isfinite(I) && std::isfinite(P) ? B : NAN) - z_window);
       } else {
         ilm.z[n] = static_cast<float>(c.z() + half - z_window);
       }

@@ -47,7 +47,7 @@ struct GlobeFit {
   [[nodiscard]] Eigen::Vector3d centre_M() const { return X_MA * centre_A; }
 };
 
-/// Fits the globe to a posterior scan's ILM (at most 20 000 samples spread over the scan;
+/// Fits the globe to a posterior scan's ILM (at most 20 000 samples spread evenly over the scan;
 /// algebraic, then geometric). Not ok, saying why, with fewer than 100 ILM samples or a fit
 /// whose centre is not in front of them.
 [[nodiscard]] GlobeFit FitGlobe(const GeometricScan& scan);
@@ -63,15 +63,14 @@ struct GlobeFit {
 /// The scan widened over the globe for planning from a pars plana incision. Its grid covers the
 /// globe at `spacing`, its window's top (z = 0 of its frame A', A moved along z_A) lies at the
 /// incision's depth. Where the scan saw the fundus, its surfaces are resampled (bilinearly,
-/// NaN where any node about a point is missing; where the scan found no ILM the vitreous ends
-/// at the scan's own window, unknown beneath; where it found the ILM but no RPE, the retina is
-/// taken as thick as the scan's thinnest (its 2nd percentile), unknown beneath: the path's
-/// model, in which the near field's shaft is checked, while the tip is kept from the scan's own
-/// unknown); elsewhere the prior: the vitreous begins at
-/// the globe's front wall (`window_top`) and ends `uncertainty` inside the fitted ILM, beyond
-/// which nothing is known; the lens (`lens_posterior`) hangs from the window within its radius.
-/// Nodes with no vitreous in the prior are out of view. What AnatomyModel needs for the path
-/// from the incision to the fundus; the near field keeps the scan's own model.
+/// NaN where any node about a point is missing): where it found no ILM the vitreous ends at the
+/// scan's own window with nothing known beneath; where it found the ILM but no RPE the retina
+/// is taken as thick as the scan's thinnest (its 2nd percentile), nothing known beneath.
+/// Elsewhere the prior: the vitreous begins at the globe's front wall (`window_top`) and ends
+/// `uncertainty` inside the fitted ILM, beyond which nothing is known; the lens
+/// (`lens_posterior`) hangs from the window within its radius. Nodes with no vitreous in the
+/// prior are out of view. The model the tool travels in from the incision to the fundus; the
+/// near field's tip is held to the scan's own model as well (its RPE and what it did not see).
 /// @throws std::invalid_argument when the globe is not ok.
 [[nodiscard]] GeometricScan WidenWithGlobe(const GeometricScan& scan, const GlobeFit& globe,
                                            const Eigen::Vector3d& p_M_incision,

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <optional>
 #include <sstream>
@@ -59,25 +60,37 @@ std::string Mm(const Eigen::Vector3d& p) {
 
 }  // namespace
 
-double EndFaceClearance(const AnatomyModel& model, Tissue label, const Eigen::Vector3d& p_M_tip,
+double EndFaceClearance(const AnatomyModel& model, TissueSet labels, const Eigen::Vector3d& p_M_tip,
                         const Eigen::Vector3d& axis_M, double radius) {
-  double least = model.SignedDistance(label, p_M_tip, 0.0).distance;
-  if (radius <= 0.0) return least;
-  // Two directions across the axis.
-  const Eigen::Vector3d u = axis_M.normalized();
-  const Eigen::Vector3d e1 =
-      (std::abs(u.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY())
-          .cross(u)
-          .normalized();
-  const Eigen::Vector3d e2 = u.cross(e1);
-  constexpr int kRim = 64;
-  for (int k = 0; k < kRim; ++k) {
-    const double phi = 2.0 * std::numbers::pi * k / kRim;
-    const Eigen::Vector3d p = p_M_tip + radius * (std::cos(phi) * e1 + std::sin(phi) * e2);
-    least = std::min(least, model.SignedDistance(label, p, 0.0).distance);
+  const auto distance = [&](const Eigen::Vector3d& p) {
+    double d = std::numeric_limits<double>::infinity();
+    for (Tissue t : kAllTissues) {
+      if (labels.contains(t)) d = std::min(d, model.SignedDistance(t, p).distance);
+    }
+    return d;
+  };
+  // The disc sampled on rings h apart (the rim the outermost), each ring's points at most h
+  // apart along it: every point of the disc lies within h of a sample (h/2 across the rings,
+  // h/2 along them), and the distance is 1-Lipschitz and exact to HeightSlab's tolerance.
+  const double h = radius > 0.0 ? std::min(2e-6, radius / 4.0) : 0.0;
+  double least = distance(p_M_tip);
+  if (radius > 0.0) {
+    const Eigen::Vector3d u = axis_M.normalized();
+    const Eigen::Vector3d e1 =
+        (std::abs(u.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY())
+            .cross(u)
+            .normalized();
+    const Eigen::Vector3d e2 = u.cross(e1);
+    for (double rho = radius; rho > 0.25 * h; rho -= h) {
+      const int n = std::max(6, static_cast<int>(std::ceil(2.0 * std::numbers::pi * rho / h)));
+      for (int k = 0; k < n; ++k) {
+        const double phi = 2.0 * std::numbers::pi * k / n;
+        least =
+            std::min(least, distance(p_M_tip + rho * (std::cos(phi) * e1 + std::sin(phi) * e2)));
+      }
+    }
   }
-  // Every point of the rim lies within r·π/64 of a sampled one; the distance is 1-Lipschitz.
-  return least - radius * std::numbers::pi / kRim;
+  return least - h - HeightSlab::kAbsoluteTolerance;
 }
 
 SubretinalGeometry PlaceSubretinalInjection(const SubretinalInjectionSpec& spec,
@@ -129,6 +142,11 @@ SubretinalGeometry PlaceSubretinalInjection(const SubretinalInjectionSpec& spec,
     return g;
   }
   g.p_M_rpe = g.p_M_ilm + (1e-7 + *out) * g.axis_M;
+  if (model.LabelAt(g.p_M_rpe + 1e-6 * g.axis_M) != Tissue::kChoroid) {
+    g.why = "the retina along the axis ends at " + Mm(g.p_M_rpe) +
+            " into tissue the scan did not see (no RPE found there)";
+    return g;
+  }
   g.retina_thickness = (g.p_M_rpe - g.p_M_ilm).norm();
   const double depth =
       spec.below_ilm ? *spec.below_ilm : g.retina_thickness - spec.above_rpe;  // past the ILM
@@ -145,8 +163,8 @@ SubretinalGeometry PlaceSubretinalInjection(const SubretinalInjectionSpec& spec,
     // The tool's end face, not only its centre, keeps above_rpe from the RPE: where the axis
     // meets the RPE obliquely the face's rim reaches deeper than its centre.
     const auto excess = [&](double d) {
-      return EndFaceClearance(model, Tissue::kChoroid, g.p_M_ilm + d * g.axis_M, g.axis_M,
-                              end_face_radius) -
+      return EndFaceClearance(model, {Tissue::kChoroid, Tissue::kUnknown}, g.p_M_ilm + d * g.axis_M,
+                              g.axis_M, end_face_radius) -
              spec.above_rpe;
     };
     if (excess(depth) < 0.0) {

@@ -35,18 +35,20 @@ struct SubretinalGeometry {
 /// thin there for the depth asked.
 /// With `end_face_radius` (the tool's shaft radius) > 0 and a depth above the RPE, the final tip
 /// is drawn back along the axis until the tool's whole end face (EndFaceClearance), not only its
-/// centre, keeps `above_rpe` from the RPE (to 0.1 µm): where the axis meets the RPE obliquely
-/// the face's rim reaches deeper than its centre.
+/// centre, keeps `above_rpe` from the RPE and from anything the scan did not see (to 0.1 µm):
+/// where the axis meets the RPE obliquely the face's rim reaches deeper than its centre. Not ok
+/// either when the retina along the axis ends into tissue the scan did not see.
 [[nodiscard]] SubretinalGeometry PlaceSubretinalInjection(const SubretinalInjectionSpec& spec,
                                                           const AnatomyModel& model,
                                                           const Eigen::Vector3d& p_M_incision,
                                                           double end_face_radius = 0.0);
 
-/// The least signed distance to `label` of a tool's flat end face: the disc of `radius` about
-/// `axis_M` at the tip (its centre and 64 points of its rim; r·π/64 taken off, what the rim may
-/// hold between them for a 1-Lipschitz distance) [m]. A bevel only takes material away behind
-/// the face.
-[[nodiscard]] double EndFaceClearance(const AnatomyModel& model, Tissue label,
+/// A lower bound on the least signed distance to `labels` of a tool's flat end face: the disc of
+/// `radius` about `axis_M` at the tip, sampled on rings at most h = min(2 µm, radius / 4) apart
+/// with points at most h apart along each, so that every point of the disc lies within h of a
+/// sample; h and HeightSlab's absolute tolerance are taken off [m]. A bevel only takes material
+/// away behind the face.
+[[nodiscard]] double EndFaceClearance(const AnatomyModel& model, TissueSet labels,
                                       const Eigen::Vector3d& p_M_tip, const Eigen::Vector3d& axis_M,
                                       double radius);
 

@@ -56,8 +56,8 @@ double LimitTipSpeed(const PlanningProblem& problem, SplineTrajectory* trajector
   if (!(max_tip_speed > 0.0)) {
     throw std::invalid_argument("LimitTipSpeed: the tip speed limit must be positive");
   }
-  // Sampling misses the peak between samples by a second-order amount; 0.1 % covers it at the
-  // drives' rate for any curve the limits allow.
+  // The speed is taken at the samples (what the drives are sent), with 0.1 % to spare for the
+  // peak between two of them.
   const double fastest = MaxTipSpeed(problem, Sample(*trajectory, rate)) * (1.0 + 1e-3);
   const double k = std::max(1.0, fastest / max_tip_speed);
   trajectory->h *= k;

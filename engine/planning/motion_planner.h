@@ -27,8 +27,9 @@ struct MotionPlannerOptions {
 
 /// The trajectory slowed uniformly in time (its knot spacing scaled, which scales velocities
 /// by 1/k, accelerations by 1/k², jerks by 1/k³, so every joint limit it kept still holds) until
-/// the tip's speed |J_tip(q) q̇|, evaluated at `rate` samples, stays within `max_tip_speed`
-/// (> 0). Unchanged when it already does. Returns the factor k ≥ 1 applied.
+/// the tip's speed |J_tip(q) q̇| at its samples at `rate` (what the drives are sent), with 0.1 %
+/// to spare, stays within `max_tip_speed` (> 0). Unchanged when it already does. Returns the
+/// factor k ≥ 1 applied.
 double LimitTipSpeed(const PlanningProblem& problem, SplineTrajectory* trajectory,
                      double max_tip_speed, double rate = 1000.0);
 

@@ -35,18 +35,22 @@ void Progress(const DryRunOptions& o, std::string_view step, double fraction) {
   if (o.progress) o.progress(step, fraction);
 }
 
-// The least end-face clearance to `label` over the samples, certified between the ones
-// evaluated: a sample is evaluated again once the end face (which moves by at most the tip's
-// displacement plus the radius times the axis' turn) may have covered half the clearance last
-// found.
+// The least end-face clearance (EndFaceClearance) to `labels` over the samples whose tip lies at
+// least `along_from` past `origin` along `axis`, with the time it was found. A sample is
+// evaluated again once the end face (which moves by at most the tip's displacement plus the
+// radius times the axis' turn) may have covered half the clearance last found; so the result
+// is the least over the samples evaluated, and its sign is certified over all of them: a
+// positive result means no sample's end face touches the labels.
 double LeastEndFaceClearance(const PlanningProblem& problem, const AnatomyModel& model,
-                             Tissue label, const TrajectorySamples& samples, double r,
-                             double* at_t) {
+                             TissueSet labels, const TrajectorySamples& samples, double r,
+                             const Eigen::Vector3d& origin, const Eigen::Vector3d& axis,
+                             double along_from, double* at_t) {
   double least = kInf;
   RigidTransform anchor;
   double anchor_value = -kInf;
   for (int k = 0; k < samples.size(); ++k) {
     const RigidTransform X = problem.ToolPose(samples.q.col(k));
+    if ((X.translation() - origin).dot(axis) < along_from) continue;
     if (anchor_value > 0.0 && k + 1 < samples.size()) {
       const double turn =
           std::acos(std::clamp(X.rotation().col(2).dot(anchor.rotation().col(2)), -1.0, 1.0));
@@ -54,7 +58,7 @@ double LeastEndFaceClearance(const PlanningProblem& problem, const AnatomyModel&
       if (moved < 0.5 * anchor_value) continue;
     }
     anchor = X;
-    anchor_value = EndFaceClearance(model, label, X.translation(), X.rotation().col(2), r);
+    anchor_value = EndFaceClearance(model, labels, X.translation(), X.rotation().col(2), r);
     if (anchor_value < least) {
       least = anchor_value;
       if (at_t != nullptr) *at_t = samples.t[k];
@@ -101,13 +105,15 @@ SplineTrajectory Staircase(const PlanningProblem& problem, const Configuration& 
     const Configuration p = a + (b - a) * (static_cast<double>(k) / steps);
     for (int c = 0; c < 3; ++c) s.control.col(3 * k + c) = p;
   }
+  // The control points' differences at h = 1 (velocity Δ, acceleration Δ², jerk Δ³ — twice a
+  // step for the jerk, where a step starts right after another ends) scale as 1/h, 1/h², 1/h³.
+  s.h = 1.0;
+  const Eigen::VectorXd v = s.VelocityBound(), acc = s.AccelerationBound(), j = s.JerkBound();
   const DofLimits& l = problem.limits();
   double h = tip_length / steps / speed;
-  const Eigen::VectorXd d = (b - a).cwiseAbs() / steps;
   for (int i = 0; i < a.size(); ++i) {
-    if (d[i] == 0.0) continue;
-    h = std::max({h, d[i] / l.velocity[i], std::sqrt(d[i] / l.acceleration[i]),
-                  std::cbrt(d[i] / l.jerk[i])});
+    h = std::max({h, v[i] / l.velocity[i], std::sqrt(acc[i] / l.acceleration[i]),
+                  std::cbrt(j[i] / l.jerk[i])});
   }
   s.h = h * (1.0 + 1e-9);
   return s;
@@ -128,23 +134,26 @@ Configuration Inserted(const Configuration& x, double along) {
   return y;
 }
 
-// The smallest distance along the ray from the incision through `toward` beyond which the
-// ray's points keep the margin of every obstacle plus the shaft's radius, up to 5 mm: where the
-// wound ends and the eye's inside begins.
+// Where the wound ends along the ray from the incision through `toward`: the first point from
+// which the ray keeps every obstacle's margin plus `radius` for 0.5 mm on (the eye's inside
+// begins; what lies farther on is the planner's to avoid), within 5 mm; +∞ when there is none.
 double WoundDepth(const AnatomyModel& model, const Eigen::Vector3d& incision,
                   const Eigen::Vector3d& toward, double radius) {
   const Eigen::Vector3d u = (toward - incision).normalized();
-  const double reach = std::min(5 * kMm, (toward - incision).norm());
+  constexpr double kStep = 0.02 * kMm, kRun = 0.5 * kMm, kReach = 5 * kMm;
   double clear_from = kInf;
-  for (double s = 0.0; s <= reach; s += 0.02 * kMm) {
+  for (double s = 0.0; s <= kReach + kRun; s += kStep) {
     const bool clear = model.MarginDistance(incision + s * u, TissueSet::Obstacles()) > radius;
     if (!clear) {
       clear_from = kInf;
+      if (s > kReach) break;
     } else if (clear_from == kInf) {
       clear_from = s;
+    } else if (s - clear_from >= kRun) {
+      return clear_from;
     }
   }
-  return clear_from;
+  return kInf;
 }
 
 struct Loaded {
@@ -184,8 +193,9 @@ Loaded LoadScan(const TaskSpec& task, const DryRunOptions& options, const ToolDe
 
 // Bridges the short gaps of a surface: along each grid row, then each column, a run of absent
 // nodes no longer than `max_gap` between two present ones (all in view) gets the straight line
-// between them. Returns the nodes filled.
-std::int64_t BridgeGaps(GeometricScan* scan, const std::string& label, double max_gap) {
+// between them, marked in `bridged` (one flag per node) when given. Returns the nodes filled.
+std::int64_t BridgeGaps(GeometricScan* scan, const std::string& label, double max_gap,
+                        std::vector<bool>* bridged) {
   GeometricSurface* s = nullptr;
   for (GeometricSurface& candidate : scan->surfaces) {
     if (candidate.label == label) s = &candidate;
@@ -209,6 +219,7 @@ std::int64_t BridgeGaps(GeometricScan* scan, const std::string& label, double ma
           for (std::int64_t m = last + 1; m < k; ++m) {
             const float f = static_cast<float>(m - last) / static_cast<float>(k - last);
             s->z[node(l, m)] = a + f * (b - a);
+            if (bridged != nullptr) (*bridged)[static_cast<std::size_t>(node(l, m))] = true;
             ++filled;
           }
         }
@@ -272,6 +283,20 @@ void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
       PlaceSubretinalInjection(spec, *plan->model, plan->p_M_incision, plan->tool.shaft_radius);
   plan->subretinal = g;
   if (!g.ok) return Fail(plan, ProcedureStatus::kNoTarget, g.why);
+  // Whether the RPE under the final tip (within the end face and a node's diagonal) was bridged
+  // rather than found.
+  if (!plan->rpe_bridged.empty()) {
+    const LateralGrid& grid = plan->scan.grid;
+    const Eigen::Vector3d p_A = plan->scan.X_MA.inverse() * g.p_M_final;
+    const double reach = plan->tool.shaft_radius + std::hypot(grid.dx, grid.dy);
+    for (std::int64_t n = 0; n < grid.size(); ++n) {
+      if (!plan->rpe_bridged[static_cast<std::size_t>(n)]) continue;
+      if (std::hypot(grid.X(n % grid.nx) - p_A.x(), grid.Y(n / grid.nx) - p_A.y()) <= reach) {
+        plan->final_over_bridged_rpe = true;
+        break;
+      }
+    }
+  }
 
   // Dock, then check the reach before any planning time is spent.
   const std::vector<Eigen::Vector3d> targets = {g.p_M_pre_injection, g.p_M_final};
@@ -381,23 +406,37 @@ void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
                 "near field: " + plan->phases.back().plan.message);
   }
   double rpe_t = 0.0;
-  plan->rpe_clearance = LeastEndFaceClearance(near, *plan->model, Tissue::kChoroid,
-                                              plan->phases.back().plan.segments.front().samples,
-                                              plan->tool.shaft_radius, &rpe_t);
+  // The end face against the scan's own RPE over the whole near field, and against what the
+  // scan did not see once it reaches the retina (the path's model holds the retina where the
+  // RPE was not found as thick as the thinnest seen; here nothing unseen may be touched).
+  const TrajectorySamples& steps_samples = plan->phases.back().plan.segments.front().samples;
+  const double r_tip = plan->tool.shaft_radius;
+  double unseen_t = 0.0;
+  plan->rpe_clearance = LeastEndFaceClearance(near, *plan->model, {Tissue::kChoroid}, steps_samples,
+                                              r_tip, g.p_M_ilm, u, -kInf, &rpe_t);
+  const double unseen = LeastEndFaceClearance(near, *plan->model, {Tissue::kUnknown}, steps_samples,
+                                              r_tip, g.p_M_ilm, u, -r_tip, &unseen_t);
+  if (!(plan->rpe_clearance > 0.0) || !(unseen > 0.0)) {
+    const bool rpe = !(plan->rpe_clearance > 0.0);
+    return Fail(plan, ProcedureStatus::kPlanFailed,
+                fmt::format("near field: validation: at t = {:.3f} s the tool's end face reaches "
+                            "{} ({:.1f} um)",
+                            rpe ? rpe_t : unseen_t, rpe ? "the RPE" : "tissue the scan did not see",
+                            (rpe ? plan->rpe_clearance : unseen) * 1e6));
+  }
 
-  // Inject: d5 driven through the stroke at the injection speed (rest to rest; its velocity
-  // bound is the stroke per knot spacing over three spans), then held; the arm still.
+  // Inject: d5 driven through the stroke, then held; the arm still. The plunger's spline has its
+  // control points evenly along the stroke (at rest at both ends), its knot spacing the largest
+  // step over the injection speed: it moves at that speed between the ramps and never faster.
   Progress(options, "injection and retraction", 0.85);
+  SplineTrajectory plunger = SplineTrajectory::Through(Eigen::RowVector2d(0.0, spec.stroke),
+                                                       Eigen::VectorXd::Ones(1), 24, 1.0);
+  plunger.h = plunger.VelocityBound()[0] / spec.injection_speed;
   ProcedurePhase inject;
   inject.name = "inject";
   inject.problem = near.WithStart(x_final);
-  const double stroke_time = 3.0 * spec.stroke / spec.injection_speed;
   inject.plan = SegmentPlan(*inject.problem, "inject_and_hold",
-                            Hold(x_final, stroke_time + spec.hold), kRate);
-  SplineTrajectory plunger;
-  plunger.control = Eigen::RowVectorXd::Zero(6);
-  plunger.control.rightCols(3).setConstant(spec.stroke);
-  plunger.h = spec.stroke / spec.injection_speed;
+                            Hold(x_final, plunger.duration() + spec.hold), kRate);
   for (double t : inject.plan.segments.front().samples.t) {
     Eigen::VectorXd d;
     plunger.Evaluate(std::min(t, plunger.duration()), &d);
@@ -442,36 +481,25 @@ void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
   plan->subretinal_criteria =
       EvaluateSubretinalInjection(g, *plan->model, near.ToolPose(x_final).translation());
   const SubretinalCriteria& c = *plan->subretinal_criteria;
-  if (!c.Met() || !(plan->rpe_clearance > 0.0)) {
+  if (!c.Met()) {
     return Fail(plan, ProcedureStatus::kCriteriaNotMet,
-                fmt::format("the planned tip ends {:.1f} um from the target along the axis{}{}{}",
+                fmt::format("the planned tip ends {:.1f} um from the target along the axis{}{}",
                             c.depth_error * 1e6, c.in_retina ? "" : ", outside the retina",
-                            c.rpe_clearance > 0.0 ? "" : ", at or through the RPE",
-                            plan->rpe_clearance > 0.0
-                                ? ""
-                                : fmt::format(", its end face {:.1f} um into the choroid at t = "
-                                              "{:.3f} s of the near field",
-                                              -plan->rpe_clearance * 1e6, rpe_t)));
+                            c.rpe_clearance > 0.0 ? "" : ", at or through the RPE"));
   }
   plan->status = ProcedureStatus::kPlanned;
   plan->message.clear();
 }
 
-// Where a phase's samples start in the whole (one sample shared at each joint).
-template <typename F>
-void ForEachPhaseSample(const ProcedurePlan& plan, F&& f) {
-  bool first = true;
+// The segments of the phases that planned, in order: what Samples() joins and D5() follows.
+std::vector<std::pair<const ProcedurePhase*, const MotionSegment*>> PlannedSegments(
+    const ProcedurePlan& plan) {
+  std::vector<std::pair<const ProcedurePhase*, const MotionSegment*>> out;
   for (const ProcedurePhase& phase : plan.phases) {
     if (!phase.plan.ok()) continue;
-    int k = 0;
-    for (const MotionSegment& s : phase.plan.segments) {
-      for (int i = 0; i < s.samples.size(); ++i, ++k) {
-        if (i == 0 && !first) continue;  // the previous segment's last sample
-        f(phase, s, i, k);
-      }
-      first = false;
-    }
+    for (const MotionSegment& s : phase.plan.segments) out.emplace_back(&phase, &s);
   }
+  return out;
 }
 
 }  // namespace
@@ -521,13 +549,31 @@ MotionPlan ProcedurePlan::Combined() const {
   return all;
 }
 
-TrajectorySamples ProcedurePlan::Samples() const { return Combined().Samples(); }
+TrajectorySamples ProcedurePlan::Samples() const {
+  MotionPlan planned;
+  for (const auto& [phase, segment] : PlannedSegments(*this)) planned.segments.push_back(*segment);
+  return planned.Samples();
+}
 
 std::vector<double> ProcedurePlan::D5() const {
+  // The same samples as Samples(): every later segment's first sample repeats the one before.
   std::vector<double> d5;
-  ForEachPhaseSample(*this, [&](const ProcedurePhase& phase, const MotionSegment&, int, int k) {
-    d5.push_back(phase.d5.empty() ? phase.d5_start : phase.d5[static_cast<std::size_t>(k)]);
-  });
+  const ProcedurePhase* current = nullptr;
+  std::size_t offset = 0;  // into the phase's d5: its segments' samples, each counted
+  bool first_segment = true;
+  for (const auto& [phase, segment] : PlannedSegments(*this)) {
+    if (phase != current) {
+      current = phase;
+      offset = 0;
+    }
+    for (int i = 0; i < segment->samples.size(); ++i) {
+      if (i == 0 && !first_segment) continue;
+      const std::size_t k = offset + static_cast<std::size_t>(i);
+      d5.push_back(k < phase->d5.size() ? phase->d5[k] : phase->d5_start);
+    }
+    offset += static_cast<std::size_t>(segment->samples.size());
+    first_segment = false;
+  }
   return d5;
 }
 
@@ -552,9 +598,9 @@ std::unique_ptr<ProcedurePlan> PlanProcedure(const TaskSpec& task, const DryRunO
   // in a few columns, between columns where it found it) is bridged when it is at most
   // `bridge_gaps` wide; wider gaps stay unknown. The report counts the nodes bridged.
   if (plan->kind == EyeKind::kPosterior && options.bridge_gaps > 0.0) {
-    for (const char* label : {"ilm", "rpe"}) {
-      plan->bridged += BridgeGaps(&plan->scan, label, options.bridge_gaps);
-    }
+    plan->rpe_bridged.assign(static_cast<std::size_t>(plan->scan.grid.size()), false);
+    plan->bridged += BridgeGaps(&plan->scan, "ilm", options.bridge_gaps, nullptr);
+    plan->bridged += BridgeGaps(&plan->scan, "rpe", options.bridge_gaps, &plan->rpe_bridged);
   }
   plan->timing.load = Seconds(t0);
 
@@ -566,24 +612,29 @@ std::unique_ptr<ProcedurePlan> PlanProcedure(const TaskSpec& task, const DryRunO
   ao.occluders = loaded.occluders;
   ao.build_octree = options.build_octree;
   plan->model = std::make_unique<AnatomyModel>(plan->scan, plan->kind, ao);
-  const IncisionPlacement incision = PlaceIncision(task.incision, plan->scan, plan->kind);
+  // A posterior eye's globe: fitted once, for the pars plana incision and the widened model.
+  if (plan->kind == EyeKind::kPosterior) {
+    const GlobeFit globe = FitGlobe(plan->scan);
+    if (globe.ok) plan->globe = globe;
+  }
+  const IncisionPlacement incision =
+      plan->kind == EyeKind::kPosterior && task.incision.site == IncisionSite::kParsPlana
+          ? PlaceParsPlanaIncision(task.incision, plan->globe.value_or(FitGlobe(plan->scan)),
+                                   options.globe)
+          : PlaceIncision(task.incision, plan->scan, plan->kind);
   if (!incision.ok) {
     Fail(plan.get(), ProcedureStatus::kNoIncision, incision.why);
     plan->timing.total = Seconds(t0);
     return plan;
   }
   plan->p_M_incision = incision.p_M;
-  if (plan->kind == EyeKind::kPosterior) {
-    const GlobeFit globe = FitGlobe(plan->scan);
-    if (globe.ok) {
-      plan->globe = globe;
-      ao.build_octree = false;
-      const GeometricScan wide =
-          WidenWithGlobe(plan->scan, globe, plan->p_M_incision, options.globe);
-      plan->path_model = std::make_unique<AnatomyModel>(wide, plan->kind, ao);
-      ao.margins[static_cast<int>(Tissue::kUnknown)] = 0.0;
-      plan->near_path_model = std::make_unique<AnatomyModel>(wide, plan->kind, ao);
-    }
+  if (plan->globe) {
+    ao.build_octree = false;
+    const GeometricScan wide =
+        WidenWithGlobe(plan->scan, *plan->globe, plan->p_M_incision, options.globe);
+    plan->path_model = std::make_unique<AnatomyModel>(wide, plan->kind, ao);
+    ao.margins[static_cast<int>(Tissue::kUnknown)] = 0.0;
+    plan->near_path_model = std::make_unique<AnatomyModel>(wide, plan->kind, ao);
   }
   plan->timing.model = Seconds(t_model);
 
@@ -645,6 +696,7 @@ nlohmann::ordered_json ProcedureReport(const ProcedurePlan& plan,
                      {"in_retina", c.in_retina},
                      {"tip_rpe_clearance_um", c.rpe_clearance * 1e6},
                      {"end_face_rpe_clearance_um", plan.rpe_clearance * 1e6},
+                     {"final_over_bridged_rpe", plan.final_over_bridged_rpe},
                      {"met", c.Met() && plan.rpe_clearance > 0.0}};
   } else {
     j["criteria"] = nullptr;

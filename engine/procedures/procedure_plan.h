@@ -44,7 +44,8 @@ struct ProcedurePhase {
   /// phase's: the near field's exclude the retina it enters).
   std::optional<PlanningProblem> problem;
   MotionPlan plan;
-  /// d5 at each of the phase's samples (MotionPlan::Samples) [m]; empty: held at `d5_start`.
+  /// d5 at each sample of the phase's segments in order, every segment's samples counted [m];
+  /// empty (or short): held at `d5_start`.
   std::vector<double> d5;
   double d5_start = 0.0;
   double aspiration = 0.0;     ///< [m³/s] while the phase runs
@@ -80,7 +81,10 @@ struct ProcedurePlan {
   std::unique_ptr<CalibratedArm> arm;
   EyeKind kind = EyeKind::kPosterior;
   GeometricScan scan;
-  std::int64_t bridged = 0;  ///< surface nodes bridged (DryRunOptions::bridge_gaps)
+  std::int64_t bridged = 0;       ///< surface nodes bridged (DryRunOptions::bridge_gaps)
+  std::vector<bool> rpe_bridged;  ///< per grid node: the RPE there was bridged
+  /// The RPE under the final tip (its end face and a node's diagonal) was bridged, not found.
+  bool final_over_bridged_rpe = false;
   /// The scan's own model: the near field, the criteria, the pictures and the `.bt`.
   std::unique_ptr<AnatomyModel> model;
   /// The model the tool travels in from the incision: the scan widened over the globe (a
@@ -102,7 +106,7 @@ struct ProcedurePlan {
   /// The tool's least clearance to the choroid over the near field, at the tip's end face [m].
   double rpe_clearance = 0.0;
   struct Timing {
-    double load = 0.0, segment = 0.0, model = 0.0, plan = 0.0, total = 0.0;  ///< [s]
+    double load = 0.0, model = 0.0, plan = 0.0, total = 0.0;  ///< [s]
   } timing;
 
   ProcedurePlan() = default;
@@ -110,7 +114,7 @@ struct ProcedurePlan {
   ProcedurePlan& operator=(const ProcedurePlan&) = delete;
 
   [[nodiscard]] bool ok() const { return status == ProcedureStatus::kPlanned; }
-  /// All phases' samples in one, times running on.
+  /// The planned phases' samples in one, times running on (a phase that failed is left out).
   [[nodiscard]] TrajectorySamples Samples() const;
   /// d5 at each of Samples() [m].
   [[nodiscard]] std::vector<double> D5() const;
@@ -122,7 +126,8 @@ struct ProcedurePlan {
 /// model, places the incision and the procedure's targets, docks the arm and checks its reach,
 /// then plans, optimizes and validates every phase at 1 kHz. Expected failures are statuses with
 /// a message, not exceptions.
-/// @throws SchemaError, VolumeFileError or std::runtime_error for files that cannot be read.
+/// @throws SchemaError, VolumeFileError or std::runtime_error for files that cannot be read;
+///         std::invalid_argument for an eye of the wrong kind for the procedure.
 [[nodiscard]] std::unique_ptr<ProcedurePlan> PlanProcedure(const TaskSpec& task,
                                                            const DryRunOptions& options = {});
 

@@ -116,5 +116,45 @@ TEST(SubretinalInjection, TheCriteriaJudgeWhereTheTipEnded) {
   EXPECT_FALSE(EvaluateSubretinalInjection(g, model, g.p_M_ilm - 20 * kUm * g.axis_M).in_retina);
 }
 
+// The end face against a plane RPE: the disc's least distance to the plane is its centre's less
+// r·sin(tilt) (the rim's deepest point), by geometry. EndFaceClearance bounds it from below, by
+// at most its sampling and the distance's tolerance (h + 2 µm, h = 2 µm here).
+TEST(SubretinalInjection, TheEndFaceClearanceBoundsTheDiscFromBelow) {
+  const double slope = 0.1;
+  const AnatomyModel model = TiltedRetina(slope);
+  const Eigen::Vector3d n = Eigen::Vector3d(-slope, 0.0, 1.0).normalized();  // into the choroid
+  const double r = 20 * kUm;
+  for (const Eigen::Vector3d& axis :
+       {Eigen::Vector3d(0.4, 0.1, 0.9).normalized(), Eigen::Vector3d(-0.2, 0.3, 0.93).normalized(),
+        Eigen::Vector3d::UnitZ().eval()}) {
+    const Eigen::Vector3d tip(0.1 * kMm, -0.2 * kMm, 1.2 * kMm + slope * 0.1 * kMm);
+    // The RPE plane through (0, 0, 1.25 mm): the tip's distance along n, less the rim's reach.
+    const double centre = (Eigen::Vector3d(0, 0, 1.25 * kMm) - tip).dot(n);
+    const double sin_tilt = std::sqrt(std::max(0.0, 1.0 - std::pow(axis.dot(n), 2)));
+    const double truth = centre - r * sin_tilt;
+    const double bound = EndFaceClearance(model, {Tissue::kChoroid}, tip, axis, r);
+    EXPECT_LE(bound, truth + 1e-9);
+    EXPECT_GE(bound, truth - 4.2 * kUm);
+  }
+}
+
+// Placed with the cannula's end face: the whole disc keeps above_rpe from the RPE plane, so the
+// tip's centre ends deeper than above_rpe only where the axis is upright.
+TEST(SubretinalInjection, TheEndFaceKeepsItsDepthAboveTheRpe) {
+  const double slope = 0.1;
+  const AnatomyModel model = TiltedRetina(slope);
+  const Eigen::Vector3d n = Eigen::Vector3d(-slope, 0.0, 1.0).normalized();
+  const Eigen::Vector3d incision(-4 * kMm, 0.3 * kMm, -1 * kMm);
+  const double r = 20 * kUm;
+  const SubretinalGeometry g =
+      PlaceSubretinalInjection(EnFace(0.2 * kMm, -0.1 * kMm), model, incision, r);
+  ASSERT_TRUE(g.ok) << g.why;
+  const double centre = (g.p_M_rpe - g.p_M_final).dot(n);
+  const double rim = centre - r * std::sqrt(1.0 - std::pow(g.axis_M.dot(n), 2));
+  EXPECT_GE(rim, 10 * kUm - 1e-9);       // never closer than asked
+  EXPECT_LE(rim, 10 * kUm + 4.3 * kUm);  // and no farther than the bound's slack
+  EXPECT_EQ(model.LabelAt(g.p_M_final), Tissue::kRetina);
+}
+
 }  // namespace
 }  // namespace sclera
