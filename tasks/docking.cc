@@ -1,11 +1,21 @@
 #include "tasks/docking.h"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
 #include <Eigen/Geometry>
 
 namespace sclera {
+
+JointVector DockingJoints(const RobotDescription& robot) {
+  const JointVector lo = robot.lower_limits(), hi = robot.upper_limits();
+  JointVector q = JointVector::Zero();
+  q(0) = 0.5 * (lo(0) + hi(0));
+  q(1) = 0.5 * (std::max(lo(1), 0.0) + hi(1));
+  if (!(hi(1) > 0.0)) q(1) = 0.5 * (lo(1) + std::min(hi(1), 0.0));  // only a negative half
+  return q;
+}
 
 RigidTransform DockingPose(const RobotDescription& robot, const std::string& arm,
                            const Eigen::Vector3d& p_M_incision,
@@ -14,11 +24,9 @@ RigidTransform DockingPose(const RobotDescription& robot, const std::string& arm
   for (const Eigen::Vector3d& t : targets_M) mean += (t - p_M_incision).normalized();
   const Eigen::Vector3d u =
       mean.norm() > 1e-12 ? Eigen::Vector3d(mean.normalized()) : Eigen::Vector3d::UnitZ();
-  // The tool axis in B at the middle of θ1's and θ2's ranges (the nominal chain).
+  // The tool axis in B at the docking's joints (the nominal chain).
   const CalibratedArm nominal(robot, Calibration::Nominal(robot, arm));
-  JointVector q_mid = 0.5 * (robot.lower_limits() + robot.upper_limits());
-  q_mid(3) = 0.0;
-  const Eigen::Vector3d axis_B = nominal.ToolPoseInB(q_mid).rotation().col(2);
+  const Eigen::Vector3d axis_B = nominal.ToolPoseInB(DockingJoints(robot)).rotation().col(2);
   const Eigen::Matrix3d R_align = Eigen::Quaterniond::FromTwoVectors(axis_B, u).toRotationMatrix();
   // Roll about u: joint 1's axis turned so that its drive, on −z_B out of the eye (z_B runs
   // along the tool at θ2 = 0, into the eye), stands as high as it can: z_B as near +z_M.

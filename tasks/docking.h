@@ -10,9 +10,14 @@
 
 namespace sclera {
 
+/// The joints the docking aims the tool with (d3 0): the middle of θ1's range and of θ2's
+/// positive half, θ4 0. Not θ2's middle when that is 0: there the tool lies on joint 1's axis, a
+/// singularity, where the smallest error in direction needs any θ1 (whose range is 70°).
+[[nodiscard]] JointVector DockingJoints(const RobotDescription& robot);
+
 /// Where to dock an arm for a task: its base frame B (the RCM, at stage home) on the incision,
-/// turned so that the tool axis at the middle of the joints' ranges (θ1, θ2; d3 and θ4 do not
-/// turn it) points at the targets' mean direction from the incision, and rolled about that
+/// turned so that the tool axis at DockingJoints (d3 and θ4 do not turn it) points at the
+/// targets' mean direction from the incision, and rolled about that
 /// direction so that joint 1's drive (on its axis, −z_B from the RCM, out of the eye) stands as
 /// high as it can (toward −z_M, the microscope's side). X_MB.
 [[nodiscard]] RigidTransform DockingPose(const RobotDescription& robot, const std::string& arm,

@@ -336,25 +336,30 @@ void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
       plan->near_path_model ? *plan->near_path_model : path_model, plan->tool, port,
       near_obstacles);
 
-  // The start: the tool through the wound, the arm at the middle of its ranges (the docking
-  // points it at the targets), else on the injection's axis.
+  // The start: the tool through the wound at the docking's joints (which aim it at the
+  // targets), else on the injection's axis.
   const int dofs = kArmDofs + (plan->stage_dofs ? kStageDofs : 0);
   const double entry = plan->port_radius + 0.3 * kMm;
   Configuration x0 = Configuration::Zero(dofs);
-  x0.head<kArmDofs>() = 0.5 * (plan->robot.lower_limits() + plan->robot.upper_limits());
+  x0.head<kArmDofs>() = DockingJoints(plan->robot);
   x0[kD3] = entry;
-  x0[kTheta4] = 0.0;
   if (plan->stage_dofs) x0.tail<kStageDofs>() = plan->arm->stage_home();
   GoalSpec goal;
   goal.p_M_tip = g.p_M_pre_injection;
   goal.tolerance = 1e-6;
   PlanningProblem far(*plan->arm, *plan->far_checker, plan->p_M_incision, task.planner.rcm_bound,
                       x0, goal, plan->stage_dofs);
+  // A calibrated arm's tool line misses the incision by its errors: the stage brings it back.
+  if (plan->stage_dofs) {
+    x0 = Recentred(far, x0);
+    far = far.WithStart(x0);
+  }
   if (!far.IsValid(x0)) {
     const IkResult ik = plan->arm->InverseKinematicsInM(plan->p_M_incision + entry * g.axis_M, 0.0,
                                                         plan->arm->stage_home());
     if (Reached(ik.status)) {
       x0.head<kArmDofs>() = ik.q;
+      if (plan->stage_dofs) x0 = Recentred(far, x0);
       far = far.WithStart(x0);
     }
   }
@@ -456,7 +461,10 @@ void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
   retract.d5_start = spec.stroke;
   retract.max_tip_speed = task.speeds.retract;
   retract.problem = near.WithStart(x_final);
-  const Configuration x_out = Inserted(x_pre, entry - x_pre[kD3]);
+  // (A calibrated insertion need not run exactly along the calibrated tool line: the stage,
+  // when planned, brings the line back through the incision at the end.)
+  Configuration x_out = Inserted(x_pre, entry - x_pre[kD3]);
+  if (plan->stage_dofs) x_out = Recentred(far, x_out);
   MotionPlan out_of_retina =
       StraightPhase(near, {x_final, x_pre}, {"out_of_retina"}, task.speeds.retract, kRate);
   MotionPlan back =

@@ -11,6 +11,8 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include "geometry/calibration/calibrate.h"
+#include "geometry/kinematics/calibrated_arm.h"
 #include "geometry/oct/eye_phantom.h"
 #include "geometry/oct/recorded_eye.h"
 #include "tests/support/test_data.h"
@@ -179,6 +181,49 @@ TEST(Subretinal, AnUnreachableTargetEndsWithItsReason) {
       std::regex(R"(2 of 2 targets out of reach; the worst [0-9.]+ mm beyond the tip's reach)")))
       << plan->message;
   EXPECT_TRUE(plan->phases.empty());
+}
+
+// With a calibration file the arm is where the calibration says: here a robot with seeded link
+// and tool errors (the docking at the incision exact), whose calibrated tool lines do not all
+// pass through one point. The stage is planned too and keeps the RCM error within its bound;
+// every phase is valid and the criteria hold.
+TEST(Subretinal, PlansWithACalibratedArmAndTheStage) {
+  PhantomOptions po;
+  po.kind = EyeKind::kPosterior;
+  po.seed = 5;
+  const Phantom phantom = MakePhantom(po);
+  const std::filesystem::path dir = test::TempDir("calibrated");
+  WritePhantomEye(phantom, dir / "eye", "posterior eye");
+  const std::string text =
+      TaskText(dir / "eye", test::Iriss2RobotFile(), 180.0, 3.5, 0.3, -0.2, "0.1 mm/s");
+  const std::unique_ptr<ProcedurePlan> nominal = PlanProcedure(Task(text, "nominal"));
+  ASSERT_EQ(nominal->status, ProcedureStatus::kPlanned) << nominal->message;
+  // The true robot: the nominal docking with assembly errors in its links and tool, not in its
+  // placement.
+  SimulationOptions so;
+  so.seed = 11;
+  so.calibration_poses = so.validation_poses = 0;
+  so.errors.ct_position = 0.0;
+  so.errors.ct_angle = 0.0;
+  Calibration truth = SimulateMeasurements(nominal->robot, nominal->arm->calibration(), so).truth;
+  truth.mode = "ct+fk";  // as a calibration that found it exactly
+  SaveCalibration(truth, dir / "calibration.yaml");
+  const std::string calibrated =
+      std::regex_replace(text, std::regex("calibration: nominal"),
+                         "calibration: " + (dir / "calibration.yaml").string());
+  const std::unique_ptr<ProcedurePlan> plan = PlanProcedure(Task(calibrated, "calibrated"));
+  ASSERT_EQ(plan->status, ProcedureStatus::kPlanned) << plan->message;
+  EXPECT_TRUE(plan->stage_dofs);
+  for (const ProcedurePhase& phase : plan->phases) {
+    ASSERT_TRUE(phase.plan.ok()) << phase.name;
+    EXPECT_EQ(phase.problem->dofs(), kArmDofs + kStageDofs);
+    for (const MotionSegment& s : phase.plan.segments) {
+      EXPECT_TRUE(s.validation.valid) << phase.name << "/" << s.name;
+      EXPECT_LE(s.validation.max_rcm_error, 0.1 * kMm);
+    }
+  }
+  ASSERT_TRUE(plan->subretinal_criteria.has_value());
+  EXPECT_TRUE(plan->subretinal_criteria->Met());
 }
 
 }  // namespace

@@ -23,8 +23,12 @@ TEST(Docking, TheMiddleOfTheJointsPointsAtTheTargets) {
   const RigidTransform X_MB = DockingPose(robot, "right", incision, targets);
   EXPECT_NEAR((X_MB.translation() - incision).norm(), 0.0, 1e-15);
   const CalibratedArm arm(robot, Calibration::Nominal(robot, "right", X_MB));
-  JointVector q = 0.5 * (robot.lower_limits() + robot.upper_limits());
-  q(3) = 0.0;
+  // Aimed away from θ2 = 0 (the tool on joint 1's axis): the middle of θ1's range, of θ2's
+  // positive half.
+  const JointVector q = DockingJoints(robot);
+  EXPECT_NEAR(q(0), 0.5 * (robot.lower_limits()(0) + robot.upper_limits()(0)), 1e-15);
+  EXPECT_NEAR(q(1), 0.5 * robot.upper_limits()(1), 1e-15);
+  EXPECT_GT(q(1), 0.0);
   const Eigen::Vector3d u =
       ((targets[0] - incision).normalized() + (targets[1] - incision).normalized()).normalized();
   const RigidTransform X_MT = arm.ToolPoseInM(q, arm.stage_home());
