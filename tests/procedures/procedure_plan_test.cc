@@ -22,6 +22,16 @@ namespace {
 
 constexpr double kMm = 1e-3, kUm = 1e-6;
 
+// A seeded synthetic posterior eye written as a recorded eye, `DIR/eye`; returns DIR.
+std::filesystem::path PosteriorEye(std::uint64_t seed, const std::string& name) {
+  PhantomOptions po;
+  po.kind = EyeKind::kPosterior;
+  po.seed = seed;
+  const std::filesystem::path dir = test::TempDir(name);
+  WritePhantomEye(MakePhantom(po), dir / "eye", "posterior eye");
+  return dir;
+}
+
 // A true surface of the phantom at (x, y) of M, bilinear over its lateral samples: z in M.
 double TrueDepth(const Phantom& phantom, const std::string& label, double x, double y) {
   for (const SurfaceTruth& s : phantom.surfaces) {
@@ -159,12 +169,7 @@ INSTANTIATE_TEST_SUITE_P(Shards, SubretinalOnSeededEyes, testing::Range(0, 5));
 // A robot whose insertion stops at 15 mm cannot reach the fundus from the pars plana: the dry
 // run ends before any planning, saying by how much.
 TEST(Subretinal, AnUnreachableTargetEndsWithItsReason) {
-  PhantomOptions po;
-  po.kind = EyeKind::kPosterior;
-  po.seed = 3;
-  const Phantom phantom = MakePhantom(po);
-  const std::filesystem::path dir = test::TempDir("unreachable");
-  WritePhantomEye(phantom, dir / "eye", "posterior eye");
+  const std::filesystem::path dir = PosteriorEye(3, "unreachable");
   std::ifstream in(test::Iriss2RobotFile());
   std::stringstream text;
   text << in.rdbuf();
@@ -188,12 +193,7 @@ TEST(Subretinal, AnUnreachableTargetEndsWithItsReason) {
 // pass through one point. The stage is planned too and keeps the RCM error within its bound;
 // every phase is valid and the criteria hold.
 TEST(Subretinal, PlansWithACalibratedArmAndTheStage) {
-  PhantomOptions po;
-  po.kind = EyeKind::kPosterior;
-  po.seed = 5;
-  const Phantom phantom = MakePhantom(po);
-  const std::filesystem::path dir = test::TempDir("calibrated");
-  WritePhantomEye(phantom, dir / "eye", "posterior eye");
+  const std::filesystem::path dir = PosteriorEye(5, "calibrated");
   const std::string text =
       TaskText(dir / "eye", test::Iriss2RobotFile(), 180.0, 3.5, 0.3, -0.2, "0.1 mm/s");
   const std::unique_ptr<ProcedurePlan> nominal = PlanProcedure(Task(text, "nominal"));
