@@ -63,6 +63,13 @@ AnatomyModel::AnatomyModel(const GeometricScan& scan, EyeKind kind, const Anatom
       throw std::invalid_argument("anatomy model: margins must be finite and ≥ 0");
     }
   }
+  if (options_.capsulorhexis &&
+      !(options_.capsulorhexis->radius >= 0.0 && std::isfinite(options_.capsulorhexis->radius) &&
+        options_.capsulorhexis->centre_M.allFinite())) {
+    throw std::invalid_argument(
+        "anatomy model: the capsulorhexis needs a finite centre and a "
+        "radius ≥ 0");
+  }
   if (scan_.grid.size() == 0 ||
       scan_.in_view.size() != static_cast<std::size_t>(scan_.grid.size()) ||
       scan_.bottom.size() != static_cast<std::size_t>(scan_.grid.size())) {
@@ -175,6 +182,14 @@ void AnatomyModel::BuildPieces() {
     tops[piece][n] = top;
     bottoms[piece][n] = bottom;
   };
+  // Whether column n's anterior capsule was opened (AnatomyOptions::capsulorhexis).
+  const auto opened = [&](std::int64_t n, float z) {
+    if (!options_.capsulorhexis) return false;
+    const Eigen::Vector3d p_M =
+        scan_.X_MA * Eigen::Vector3d(grid.X(n % grid.nx), grid.Y(n / grid.nx), z);
+    return (p_M.head<2>() - options_.capsulorhexis->centre_M).norm() <=
+           options_.capsulorhexis->radius;
+  };
   if (kind_ == EyeKind::kAnterior) {
     const auto *ca = surface("cornea_anterior"), *cp = surface("cornea_posterior"),
                *ia = surface("iris_anterior"), *ip = surface("iris_posterior"),
@@ -196,10 +211,11 @@ void AnatomyModel::BuildPieces() {
           unknown_from = iris_bottom;
         } else if (std::isfinite(LA) && LA > CP) {
           set(2, n, CP, LA);
-          set(4, n, LA, LA + ta);
-          unknown_from = LA + ta;
-          if (std::isfinite(LP) && LP - tp > LA + ta) {
-            set(5, n, LA + ta, LP - tp);
+          const float lens_top = opened(n, LA) ? LA : LA + ta;
+          set(4, n, LA, lens_top);
+          unknown_from = lens_top;
+          if (std::isfinite(LP) && LP - tp > lens_top) {
+            set(5, n, lens_top, LP - tp);
             set(6, n, LP - tp, LP);
             unknown_from = LP;
             if (std::isfinite(bottom) && bottom > LP) {

@@ -44,6 +44,14 @@ struct AnatomyOptions {
   /// is taken this thick below its anterior surface and unknown below that (porcine iris
   /// ≈ 0.4–0.5 mm; eye_phantom.cc) [m].
   double hidden_iris_thickness = 0.45e-3;
+  /// The anterior capsule opened (lens extraction's capsulorhexis): in the columns within
+  /// `radius` of `centre_M` (x, y in M) there is no anterior capsule, and the lens begins at its
+  /// anterior surface.
+  struct Capsulorhexis {
+    Eigen::Vector2d centre_M = Eigen::Vector2d::Zero();
+    double radius = 0.0;  ///< [m]
+  };
+  std::optional<Capsulorhexis> capsulorhexis;
   /// Tools in the scan: in a column whose surfaces their shadow hides, the fluid above is
   /// known down to the tool's far side, and only what lies beneath is unknown.
   std::vector<Occluder> occluders;

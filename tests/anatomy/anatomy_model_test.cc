@@ -317,6 +317,39 @@ TEST(AnatomyModel, OctreeLabelsMatchTheRegionsAndKeepAThinCapsule) {
   EXPECT_TRUE(tree.isNodeOccupied(far));
 }
 
+// Lens extraction opens the anterior capsule: inside the capsulorhexis the lens begins at its
+// anterior surface, outside the capsule stays; the capsule's distance from the lens' middle is
+// then the posterior capsule's, not the opened anterior one's.
+TEST(AnatomyModel, ACapsulorhexisOpensTheAnteriorCapsuleWithinItsRadius) {
+  const auto dome = [](double z0, double R) {
+    return [z0, R](double x, double y) { return z0 + R - std::sqrt(R * R - x * x - y * y); };
+  };
+  const GeometricScan scan = MakeScan({{"cornea_anterior", dome(0.2 * kMm, 8 * kMm)},
+                                       {"cornea_posterior", dome(0.9 * kMm, 7 * kMm)},
+                                       {"lens_anterior", dome(1.4 * kMm, 10 * kMm)},
+                                       {"lens_posterior", dome(2.1 * kMm, 12 * kMm)}},
+                                      kGrid, 2.4 * kMm);
+  AnatomyOptions closed = Fast();
+  AnatomyOptions open = Fast();
+  open.capsulorhexis = AnatomyOptions::Capsulorhexis{Eigen::Vector2d::Zero(), 1 * kMm};
+  const AnatomyModel before(scan, EyeKind::kAnterior, closed);
+  const AnatomyModel after(scan, EyeKind::kAnterior, open);
+  const Eigen::Vector3d in_capsule(0.2 * kMm, 0.1 * kMm,
+                                   dome(1.4 * kMm, 10 * kMm)(0.2 * kMm, 0.1 * kMm) + 20 * kUm);
+  EXPECT_EQ(before.LabelAt(in_capsule), Tissue::kCapsule);
+  EXPECT_EQ(after.LabelAt(in_capsule), Tissue::kLens);
+  const Eigen::Vector3d rim(1.2 * kMm, 0.0, dome(1.4 * kMm, 10 * kMm)(1.2 * kMm, 0.0) + 20 * kUm);
+  EXPECT_EQ(after.LabelAt(rim), Tissue::kCapsule);
+  // From the lens' middle on the axis: 0.31 mm to the closed anterior capsule's underside
+  // (1.44 mm), 0.338 mm to the posterior capsule (2.1 mm less its 12 µm) once it is open.
+  const Eigen::Vector3d middle(0.0, 0.0, 1.75 * kMm);
+  EXPECT_NEAR(before.SignedDistance(Tissue::kCapsule, middle).distance, 0.31 * kMm, 2 * kUm);
+  EXPECT_NEAR(after.SignedDistance(Tissue::kCapsule, middle).distance, 0.338 * kMm, 2 * kUm);
+  AnatomyOptions bad = Fast();
+  bad.capsulorhexis = AnatomyOptions::Capsulorhexis{Eigen::Vector2d::Zero(), -1.0};
+  EXPECT_THROW(AnatomyModel(scan, EyeKind::kAnterior, bad), std::invalid_argument);
+}
+
 TEST(AnatomyModel, RejectsBadOptions) {
   const GeometricScan scan =
       MakeScan({{"ilm", [](double, double) { return 1.0 * kMm; }}}, kGrid, 2 * kMm);
