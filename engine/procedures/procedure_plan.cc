@@ -768,7 +768,9 @@ std::vector<std::filesystem::path> WriteProcedureFiles(const ProcedurePlan& plan
   }
   for (const auto& f : WriteAnatomyPictures(*plan.model, dir, pictures)) files.push_back(f);
   if (plan.path_model) {
+    // The widened model seen from above shows its window's unknown only: B-scans alone.
     pictures.prefix = "globe";
+    pictures.enface = false;
     pictures.rows_through_M.push_back(plan.p_M_incision);
     for (const auto& f : WriteAnatomyPictures(*plan.path_model, dir, pictures)) {
       files.push_back(f);

@@ -139,7 +139,8 @@ struct ProcedurePlan {
 /// Writes the dry run's files into `dir` (created when missing): `trajectory.csv` (all phases,
 /// 1 kHz, d5 as the tool's function moves it), `report.json`, pictures of the anatomy with the
 /// planned tip path (`plan_bscan_<j>.png`, `plan_enface.png`; for a widened posterior eye also
-/// `globe_*.png`) and `anatomy.bt`. Returns the files written.
+/// `globe_bscan_<j>.png` through the target and the incision) and `anatomy.bt`. Returns the files
+/// written.
 std::vector<std::filesystem::path> WriteProcedureFiles(const ProcedurePlan& plan,
                                                        const std::filesystem::path& dir);
 

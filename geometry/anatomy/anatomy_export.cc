@@ -230,11 +230,14 @@ cv::Mat Render(const Raster& r, const std::string& title,
     cv::polylines(section, line, false, cv::Scalar(0, 0, 0), 4, cv::LINE_AA);
     cv::polylines(section, line, false, cv::Scalar(0, 230, 255), 2, cv::LINE_AA);
   }
-  for (const auto& [q, text] : r.points) {
+  // Names alternate above and below their points, so that two points close together stay
+  // readable.
+  for (std::size_t k = 0; k < r.points.size(); ++k) {
+    const auto& [q, text] = r.points[k];
     const cv::Point at = to_pixel(q);
     cv::circle(section, at, 6, cv::Scalar(0, 0, 0), 3, cv::LINE_AA);
     cv::circle(section, at, 6, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
-    OutlinedText(&section, text, {at.x + 9, at.y - 6});
+    OutlinedText(&section, text, {at.x + 9, k % 2 == 0 ? at.y - 6 : at.y + 18});
   }
 
   // Legend layout: entries flow left to right and wrap.
@@ -516,6 +519,7 @@ std::vector<std::filesystem::path> WriteAnatomyPictures(const AnatomyModel& mode
     written.push_back(file);
   }
 
+  if (!options.enface) return written;
   // En face: the first label that is not free down each column from the window's top. Every
   // label's piece starts at a surface, at the column's bottom, or (unknown below a tool's
   // shadow) runs on without end; the surfaces and the bottom are tested just below their depth,

@@ -74,10 +74,12 @@ struct PictureOverlay {
   std::vector<std::pair<Eigen::Vector3d, std::string>> points_M;
 };
 /// How WriteAnatomyPictures draws: `bscans` evenly spaced B-scans and one through the grid row
-/// nearest each of `rows_through_M`, files named `<prefix>_bscan_<j>.png` and
-/// `<prefix>_enface.png`, with the overlay drawn on every picture.
+/// nearest each of `rows_through_M`, files named `<prefix>_bscan_<j>.png` and (with `enface`)
+/// `<prefix>_enface.png`, with the overlay drawn on every picture (each point named, names
+/// alternately above and below their points).
 struct PictureOptions {
   int bscans = 3;
+  bool enface = true;  ///< the en-face view too
   std::string prefix = "labels";
   std::vector<Eigen::Vector3d> rows_through_M;
   PictureOverlay overlay;

@@ -755,9 +755,14 @@ TEST(Cli, PlanDryRunsTheShippedSubretinalTask) {
   std::set<std::string> names;
   for (const Json& f : j["files"])
     names.insert(std::filesystem::path(f.get<std::string>()).filename());
-  for (const char* name :
-       {"trajectory.csv", "report.json", "plan_enface.png", "globe_enface.png", "anatomy.bt"}) {
+  for (const char* name : {"trajectory.csv", "report.json", "plan_enface.png", "anatomy.bt"}) {
     EXPECT_EQ(names.count(name), 1u) << name;
+  }
+  // B-scans through the target on the scan and through the target and incision on the globe.
+  for (const std::string prefix : {"plan_bscan_", "globe_bscan_"}) {
+    EXPECT_TRUE(std::any_of(names.begin(), names.end(), [&](const std::string& n) {
+      return n.starts_with(prefix);
+    })) << prefix;
   }
   // The CSV: one row per millisecond, d5 from 0 to the 0.2 mm stroke, d3 back where it began.
   std::ifstream csv(dir / "trajectory.csv");
