@@ -499,6 +499,63 @@ void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
   plan->message.clear();
 }
 
+// The lens' apex (its anterior surface's shallowest node; x, y in M): the capsulorhexis' centre
+// when the limbus cannot be found.
+Eigen::Vector2d LensApex(const GeometricScan& scan) {
+  const GeometricSurface* la = scan.Find("lens_anterior");
+  Eigen::Vector2d apex = Eigen::Vector2d::Zero();
+  if (la == nullptr) return apex;
+  float best = std::numeric_limits<float>::infinity();
+  for (std::int64_t n = 0; n < scan.grid.size(); ++n) {
+    if (!(la->z[n] < best)) continue;
+    best = la->z[n];
+    apex = (scan.X_MA *
+            Eigen::Vector3d(scan.grid.X(n % scan.grid.nx), scan.grid.Y(n / scan.grid.nx), best))
+               .head<2>();
+  }
+  return apex;
+}
+
+// Lens extraction as far as this release takes it: the posterior capsule fitted, the sweep's
+// layers and their coverage, the arm docked and the reach of every waypoint checked. Its
+// phases are not planned yet: the status says so, with the geometry in the report.
+void PlanLensGeometry(ProcedurePlan* plan, const DryRunOptions& options) {
+  const TaskSpec& task = plan->task;
+  const LensExtractionSpec& spec = *task.lens_extraction;
+  ProcedurePlan::LensGeometry& lens = *plan->lens;
+  Progress(options, "fitting the posterior capsule and laying out the sweep", 0.4);
+  lens.capsule = FitPosteriorCapsule(plan->scan, lens.axis_M, spec.capsulorhexis_radius);
+  if (!lens.capsule.ok) return Fail(plan, ProcedureStatus::kNoTarget, lens.capsule.why);
+  const double margin = task.margins[static_cast<int>(Tissue::kCapsule)];
+  lens.layers = PlanLensSweep(spec, plan->scan, lens.capsule, lens.axis_M, margin);
+  if (lens.layers.empty()) {
+    return Fail(plan, ProcedureStatus::kNoTarget,
+                "no lens to sweep within the capsulorhexis above the capsule's margin");
+  }
+  lens.coverage =
+      MeasureSweepCoverage(spec, plan->scan, lens.capsule, lens.axis_M, margin, lens.layers);
+  std::vector<Eigen::Vector3d> targets;
+  for (const SweepLayer& layer : lens.layers) {
+    targets.insert(targets.end(), layer.waypoints.begin(), layer.waypoints.end());
+  }
+  const Calibration calibration =
+      task.calibration
+          ? LoadCalibration(*task.calibration)
+          : Calibration::Nominal(plan->robot, task.arm,
+                                 DockingPose(plan->robot, task.arm, plan->p_M_incision, targets));
+  plan->arm = std::make_unique<CalibratedArm>(plan->robot, calibration);
+  plan->reach = CheckReach(*plan->arm, targets);
+  if (!plan->reach.all()) {
+    return Fail(plan, ProcedureStatus::kUnreachable,
+                "docked at the incision, " + plan->reach.Summary());
+  }
+  Fail(plan, ProcedureStatus::kPlanFailed,
+       fmt::format("lens extraction's phases are not planned by this release; its sweep: {} "
+                   "layers, {} waypoints, {:.1f} % of the lens covered, {}",
+                   lens.layers.size(), lens.waypoints(), 100.0 * lens.coverage.fraction(),
+                   plan->reach.Summary()));
+}
+
 // The segments of the phases that planned, in order: what Samples() joins and D5() follows.
 std::vector<std::pair<const ProcedurePhase*, const MotionSegment*>> PlannedSegments(
     const ProcedurePlan& plan) {
@@ -528,6 +585,12 @@ std::string_view ToString(ProcedureStatus status) {
       return "plan_failed";
   }
   return "unknown";
+}
+
+int ProcedurePlan::LensGeometry::waypoints() const {
+  int n = 0;
+  for (const SweepLayer& layer : layers) n += static_cast<int>(layer.waypoints.size());
+  return n;
 }
 
 MotionPlan ProcedurePlan::Combined() const {
@@ -619,6 +682,15 @@ std::unique_ptr<ProcedurePlan> PlanProcedure(const TaskSpec& task, const DryRunO
   ao.margins = task.margins;
   ao.occluders = loaded.occluders;
   ao.build_octree = options.build_octree;
+  if (task.procedure == Procedure::kLensExtraction) {
+    // The capsulorhexis about the limbus' centre (else the lens' apex): the anterior capsule
+    // is open there, the lens swept through it.
+    plan->lens.emplace();
+    const LimbusFit limbus = FindLimbus(plan->scan);
+    plan->lens->axis_M = limbus.ok ? limbus.centre_M : LensApex(plan->scan);
+    ao.capsulorhexis = AnatomyOptions::Capsulorhexis{plan->lens->axis_M,
+                                                     task.lens_extraction->capsulorhexis_radius};
+  }
   plan->model = std::make_unique<AnatomyModel>(plan->scan, plan->kind, ao);
   // A posterior eye's globe: fitted once, for the pars plana incision and the widened model.
   if (plan->kind == EyeKind::kPosterior) {
@@ -650,9 +722,7 @@ std::unique_ptr<ProcedurePlan> PlanProcedure(const TaskSpec& task, const DryRunO
   if (task.procedure == Procedure::kSubretinalInjection) {
     PlanSubretinal(plan.get(), options);
   } else {
-    Fail(plan.get(), ProcedureStatus::kPlanFailed,
-         "lens extraction's phases are not planned by this release (its sweep geometry is: "
-         "tasks/lens_extraction.h)");
+    PlanLensGeometry(plan.get(), options);
   }
   plan->timing.plan = Seconds(t_plan);
   plan->timing.total = Seconds(t0);
@@ -695,6 +765,25 @@ nlohmann::ordered_json ProcedureReport(const ProcedurePlan& plan,
                      {"pre_injection_M_mm", Mm(g.p_M_pre_injection)},
                      {"final_M_mm", Mm(g.p_M_final)},
                      {"near_field_steps", g.near_field_steps}};
+  }
+  if (plan.lens) {
+    const ProcedurePlan::LensGeometry& l = *plan.lens;
+    Json layers = Json::array();
+    for (const SweepLayer& layer : l.layers) {
+      layers.push_back({{"depth_mm", layer.depth * 1e3},
+                        {"waypoints", static_cast<int>(layer.waypoints.size())}});
+    }
+    j["lens"] = {{"capsulorhexis_centre_M_mm", {l.axis_M.x() * 1e3, l.axis_M.y() * 1e3}},
+                 {"capsule",
+                  {{"ok", l.capsule.ok},
+                   {"centre_M_mm", Mm(l.capsule.centre_M)},
+                   {"radius_mm", l.capsule.radius * 1e3},
+                   {"rms_residual_um", l.capsule.rms_residual * 1e6},
+                   {"max_residual_um", l.capsule.max_residual * 1e6},
+                   {"samples", l.capsule.samples}}},
+                 {"layers", layers},
+                 {"waypoints", l.waypoints()},
+                 {"coverage", l.coverage.fraction()}};
   }
   if (plan.subretinal_criteria) {
     const SubretinalCriteria& c = *plan.subretinal_criteria;
@@ -765,6 +854,16 @@ std::vector<std::filesystem::path> WriteProcedureFiles(const ProcedurePlan& plan
     pictures.overlay.points_M.emplace_back(plan.subretinal->p_M_pre_injection, "pre-injection");
     pictures.overlay.points_M.emplace_back(plan.subretinal->p_M_final, "target");
     pictures.rows_through_M.push_back(plan.subretinal->p_M_final);
+  }
+  if (plan.lens && pictures.overlay.path_M.empty()) {
+    // The sweep's waypoints, layer after layer (its phases are not planned yet).
+    for (const SweepLayer& layer : plan.lens->layers) {
+      pictures.overlay.path_M.insert(pictures.overlay.path_M.end(), layer.waypoints.begin(),
+                                     layer.waypoints.end());
+    }
+    if (!plan.lens->layers.empty() && !plan.lens->layers.front().waypoints.empty()) {
+      pictures.rows_through_M.push_back(plan.lens->layers.front().waypoints.front());
+    }
   }
   for (const auto& f : WriteAnatomyPictures(*plan.model, dir, pictures)) files.push_back(f);
   if (plan.path_model) {

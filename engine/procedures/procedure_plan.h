@@ -19,6 +19,7 @@
 #include "geometry/robot/robot_description.h"
 #include "tasks/docking.h"
 #include "tasks/globe.h"
+#include "tasks/lens_extraction.h"
 #include "tasks/subretinal_injection.h"
 #include "tasks/task_file.h"
 
@@ -103,6 +104,16 @@ struct ProcedurePlan {
   std::vector<ProcedurePhase> phases;
   std::optional<SubretinalGeometry> subretinal;
   std::optional<SubretinalCriteria> subretinal_criteria;
+  /// Lens extraction's geometry: the capsulorhexis' centre (the limbus' centre, else the lens'
+  /// apex; x, y in M), the fitted posterior capsule, the sweep's layers and their coverage.
+  struct LensGeometry {
+    Eigen::Vector2d axis_M = Eigen::Vector2d::Zero();
+    CapsuleFit capsule;
+    std::vector<SweepLayer> layers;
+    SweepCoverage coverage;
+    [[nodiscard]] int waypoints() const;
+  };
+  std::optional<LensGeometry> lens;
   /// The tool's least clearance to the choroid over the near field, at the tip's end face [m].
   double rpe_clearance = 0.0;
   struct Timing {

@@ -226,5 +226,68 @@ TEST(Subretinal, PlansWithACalibratedArmAndTheStage) {
   EXPECT_TRUE(plan->subretinal_criteria->Met());
 }
 
+// Lens extraction as far as the dry run takes it: on a deep synthetic anterior scan (13.5 mm,
+// so that the lens' back is seen) the posterior capsule is fitted — the phantom's true lens
+// back lies on the fitted sphere within 10 µm RMS — the sweep covers ≥ 95 % of the lens, and
+// the reach of every waypoint from the limbal incision is checked before any planning: the
+// IRISS cone does not reach the deep lens far from the incision, and the dry run says so.
+TEST(LensExtraction, FitsTheCapsuleLaysOutTheSweepAndChecksItsReach) {
+  PhantomOptions po;
+  po.kind = EyeKind::kAnterior;
+  po.seed = 3;
+  po.size = {256, 64, 1024};
+  po.field_of_view = Eigen::Vector3d(14 * kMm, 14 * kMm, 13.5 * kMm);
+  const Phantom phantom = MakePhantom(po);
+  const std::filesystem::path dir = test::TempDir("lens");
+  WritePhantomEye(phantom, dir / "eye", "deep anterior eye");
+  const std::filesystem::path data = test::DataDir();
+  const std::string text = fmt::format(R"(procedure: lens_extraction
+eye: {}
+robot: {}
+arm: left
+calibration: nominal
+tool: {}
+incision: {{site: limbus, azimuth: 180 deg, from_limbus: 0.5 mm}}
+lens_extraction:
+  capsulorhexis_radius: 2.5 mm
+  pattern: spiral
+  layer_thickness: 0.25 mm
+  track_spacing: 0.3 mm
+  aspiration: {{idle: 0 mL/min, sweep: 25 mL/min}}
+)",
+                                       (dir / "eye").string(), test::Iriss2RobotFile().string(),
+                                       (data / "tools" / "ia_handpiece.yaml").string());
+  DryRunOptions options;
+  options.build_octree = false;
+  const std::unique_ptr<ProcedurePlan> plan = PlanProcedure(Task(text, "lens"), options);
+  ASSERT_TRUE(plan->lens.has_value());
+  const ProcedurePlan::LensGeometry& lens = *plan->lens;
+  ASSERT_TRUE(lens.capsule.ok) << lens.capsule.why;
+  // The truth: the phantom's lens back within the capsulorhexis, against the fitted sphere.
+  double sum2 = 0.0;
+  int n = 0;
+  for (double x = -2.0; x <= 2.0; x += 0.25) {
+    for (double y = -2.0; y <= 2.0; y += 0.25) {
+      const double px = lens.axis_M.x() + x * kMm, py = lens.axis_M.y() + y * kMm;
+      if (std::hypot(x, y) > 2.4) continue;
+      const double z = TrueDepth(phantom, "lens_posterior", px, py);
+      if (!std::isfinite(z)) continue;
+      const double e =
+          (Eigen::Vector3d(px, py, z) - lens.capsule.centre_M).norm() - lens.capsule.radius;
+      sum2 += e * e;
+      ++n;
+    }
+  }
+  ASSERT_GT(n, 100);
+  EXPECT_LT(std::sqrt(sum2 / n), 10 * kUm);
+  EXPECT_GE(lens.coverage.fraction(), 0.95);
+  EXPECT_GT(lens.layers.size(), 10u);
+  EXPECT_EQ(plan->reach.targets, lens.waypoints());
+  EXPECT_EQ(plan->status, ProcedureStatus::kUnreachable) << plan->message;
+  EXPECT_TRUE(std::regex_search(
+      plan->message, std::regex(R"(of [0-9]+ targets out of reach; the worst [0-9.]+ mm beyond)")))
+      << plan->message;
+}
+
 }  // namespace
 }  // namespace sclera
