@@ -274,6 +274,26 @@ MotionPlan StraightPhase(const PlanningProblem& problem, const std::vector<Confi
   return plan;
 }
 
+// The arm: nominal, docked with its RCM on the incision aimed at the targets (DockingPose), or
+// where a calibration file says (the stage then planned too); then every target's reach, before
+// any planning time is spent. False, with the status set, when a target is out of reach.
+bool DockAndCheckReach(ProcedurePlan* plan, const std::vector<Eigen::Vector3d>& targets) {
+  const TaskSpec& task = plan->task;
+  const Calibration calibration =
+      task.calibration
+          ? LoadCalibration(*task.calibration)
+          : Calibration::Nominal(plan->robot, task.arm,
+                                 DockingPose(plan->robot, task.arm, plan->p_M_incision, targets));
+  plan->arm = std::make_unique<CalibratedArm>(plan->robot, calibration);
+  plan->stage_dofs = task.calibration.has_value();
+  plan->reach = CheckReach(*plan->arm, targets);
+  if (!plan->reach.all()) {
+    Fail(plan, ProcedureStatus::kUnreachable, "docked at the incision, " + plan->reach.Summary());
+    return false;
+  }
+  return true;
+}
+
 void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
   const TaskSpec& task = plan->task;
   const SubretinalInjectionSpec& spec = *task.subretinal_injection;
@@ -300,18 +320,7 @@ void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
 
   // Dock, then check the reach before any planning time is spent.
   const std::vector<Eigen::Vector3d> targets = {g.p_M_pre_injection, g.p_M_final};
-  const Calibration calibration =
-      task.calibration
-          ? LoadCalibration(*task.calibration)
-          : Calibration::Nominal(plan->robot, task.arm,
-                                 DockingPose(plan->robot, task.arm, plan->p_M_incision, targets));
-  plan->arm = std::make_unique<CalibratedArm>(plan->robot, calibration);
-  plan->stage_dofs = task.calibration.has_value();
-  plan->reach = CheckReach(*plan->arm, targets);
-  if (!plan->reach.all()) {
-    return Fail(plan, ProcedureStatus::kUnreachable,
-                "docked at the incision, " + plan->reach.Summary());
-  }
+  if (!DockAndCheckReach(plan, targets)) return;
 
   // The wound through the wall exempts the shaft; inside it, every obstacle counts. The near
   // field enters the retina (the procedure's target, not an obstacle) and keeps clear of the
@@ -538,17 +547,7 @@ void PlanLensGeometry(ProcedurePlan* plan, const DryRunOptions& options) {
   for (const SweepLayer& layer : lens.layers) {
     targets.insert(targets.end(), layer.waypoints.begin(), layer.waypoints.end());
   }
-  const Calibration calibration =
-      task.calibration
-          ? LoadCalibration(*task.calibration)
-          : Calibration::Nominal(plan->robot, task.arm,
-                                 DockingPose(plan->robot, task.arm, plan->p_M_incision, targets));
-  plan->arm = std::make_unique<CalibratedArm>(plan->robot, calibration);
-  plan->reach = CheckReach(*plan->arm, targets);
-  if (!plan->reach.all()) {
-    return Fail(plan, ProcedureStatus::kUnreachable,
-                "docked at the incision, " + plan->reach.Summary());
-  }
+  if (!DockAndCheckReach(plan, targets)) return;
   Fail(plan, ProcedureStatus::kPlanFailed,
        fmt::format("lens extraction's phases are not planned by this release; its sweep: {} "
                    "layers, {} waypoints, {:.1f} % of the lens covered, {}",
