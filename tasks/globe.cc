@@ -68,10 +68,7 @@ GlobeFit FitGlobe(const GeometricScan& scan) {
   fit.radius = sphere->radius;
   fit.rms_residual = sphere->rms_residual;
   fit.max_residual = sphere->max_residual;
-  // The fundus is a bowl seen from its centre's side.
-  int deeper = 0;
-  for (const Eigen::Vector3d& p : points) deeper += p.z() > fit.centre_A.z() ? 1 : 0;
-  if (deeper * 10 < static_cast<int>(points.size()) * 9) {
+  if (!sphere->bowl) {
     fit.why = "the ILM's fitted sphere does not lie in front of it (not a fundus)";
     return fit;
   }

@@ -75,9 +75,7 @@ CapsuleFit FitPosteriorCapsule(const GeometricScan& scan, const Eigen::Vector2d&
   fit.rms_residual = sphere->rms_residual;
   fit.max_residual = sphere->max_residual;
   // A posterior capsule bulges backward: the samples lie on the sphere's deeper half.
-  int deeper = 0;
-  for (const Eigen::Vector3d& p : points) deeper += p.z() > fit.centre_M.z() ? 1 : 0;
-  if (deeper * 10 < fit.samples * 9) {
+  if (!sphere->bowl) {
     fit.why = "the fitted sphere's centre is not in front of the posterior capsule (not a bowl)";
     return fit;
   }

@@ -45,6 +45,9 @@ struct SphereFit {
   double radius = 0.0;
   double rms_residual = 0.0;
   double max_residual = 0.0;
+  /// At least 90 % of the points lie deeper (+z) than the centre: a bowl seen from its
+  /// centre's side (a fundus, a posterior capsule), not a dome.
+  bool bowl = false;
 };
 [[nodiscard]] inline std::optional<SphereFit> FitSphereGeometric(
     const std::vector<Eigen::Vector3d>& points) {
@@ -79,6 +82,9 @@ struct SphereFit {
     fit.max_residual = std::max(fit.max_residual, std::abs(e));
   }
   fit.rms_residual = std::sqrt(sum2 / static_cast<double>(points.size()));
+  std::size_t deeper = 0;
+  for (const Eigen::Vector3d& p : points) deeper += p.z() > fit.centre.z() ? 1 : 0;
+  fit.bowl = deeper * 10 >= points.size() * 9;
   return fit;
 }
 

@@ -70,20 +70,19 @@ double MotionPlan::duration() const {
   return d;
 }
 
-TrajectorySamples MotionPlan::Samples() const {
+TrajectorySamples JoinSamples(std::span<const MotionSegment* const> segments) {
   TrajectorySamples out;
   if (segments.empty()) return out;
   int total = 0;
-  for (const MotionSegment& s : segments) total += s.samples.size();
-  const int dofs = static_cast<int>(segments.front().samples.q.rows());
+  for (const MotionSegment* s : segments) total += s->samples.size();
+  const int dofs = static_cast<int>(segments.front()->samples.q.rows());
   out.q.resize(dofs, total);
   out.v.resize(dofs, total);
   out.a.resize(dofs, total);
   double offset = 0.0;
   int k = 0;
   for (std::size_t n = 0; n < segments.size(); ++n) {
-    const TrajectorySamples& s = segments[n].samples;
-    // A segment's first sample repeats the previous one's last (both at rest there).
+    const TrajectorySamples& s = segments[n]->samples;
     const int first = n == 0 ? 0 : 1;
     for (int i = first; i < s.size(); ++i, ++k) {
       out.t.push_back(offset + s.t[i]);
@@ -91,12 +90,18 @@ TrajectorySamples MotionPlan::Samples() const {
       out.v.col(k) = s.v.col(i);
       out.a.col(k) = s.a.col(i);
     }
-    offset += segments[n].trajectory.duration();
+    offset += segments[n]->trajectory.duration();
   }
   out.q.conservativeResize(dofs, k);
   out.v.conservativeResize(dofs, k);
   out.a.conservativeResize(dofs, k);
   return out;
+}
+
+TrajectorySamples MotionPlan::Samples() const {
+  std::vector<const MotionSegment*> all;
+  for (const MotionSegment& s : segments) all.push_back(&s);
+  return JoinSamples(all);
 }
 
 MotionPlan PlanMotion(const PlanningProblem& problem, const MotionPlannerOptions& options) {

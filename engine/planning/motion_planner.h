@@ -1,5 +1,6 @@
 #pragma once
 
+#include <span>
 #include <string>
 #include <vector>
 
@@ -68,6 +69,10 @@ struct MotionPlan {
   /// All segments' samples in one, times running on.
   [[nodiscard]] TrajectorySamples Samples() const;
 };
+
+/// The samples of consecutive segments in one, times running on: each later segment's first
+/// sample, which repeats the one before (both at rest there), is left out.
+[[nodiscard]] TrajectorySamples JoinSamples(std::span<const MotionSegment* const> segments);
 
 /// Plan (OMPL), optimize (Ipopt) and validate at the sample rate. Expected failures are
 /// statuses with a message: an invalid start or goal, no path in time, an optimizer that finds

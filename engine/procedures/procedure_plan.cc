@@ -191,47 +191,6 @@ Loaded LoadScan(const TaskSpec& task, const DryRunOptions& options, const ToolDe
   return out;
 }
 
-// Bridges the short gaps of a surface: along each grid row, then each column, a run of absent
-// nodes no longer than `max_gap` between two present ones (all in view) gets the straight line
-// between them, marked in `bridged` (one flag per node) when given. Returns the nodes filled.
-std::int64_t BridgeGaps(GeometricScan* scan, const std::string& label, double max_gap,
-                        std::vector<bool>* bridged) {
-  GeometricSurface* s = nullptr;
-  for (GeometricSurface& candidate : scan->surfaces) {
-    if (candidate.label == label) s = &candidate;
-  }
-  if (s == nullptr) return 0;
-  const LateralGrid& g = scan->grid;
-  std::int64_t filled = 0;
-  const auto pass = [&](std::int64_t lines, std::int64_t length, double spacing, auto&& node) {
-    const auto longest = static_cast<std::int64_t>(std::floor(max_gap / spacing));
-    for (std::int64_t l = 0; l < lines; ++l) {
-      std::int64_t last = -1;  // the last present node along the line
-      for (std::int64_t k = 0; k < length; ++k) {
-        const std::int64_t n = node(l, k);
-        if (!scan->in_view[n]) {
-          last = -1;
-          continue;
-        }
-        if (!std::isfinite(s->z[n])) continue;
-        if (last >= 0 && k - last > 1 && k - last - 1 <= longest) {
-          const float a = s->z[node(l, last)], b = s->z[n];
-          for (std::int64_t m = last + 1; m < k; ++m) {
-            const float f = static_cast<float>(m - last) / static_cast<float>(k - last);
-            s->z[node(l, m)] = a + f * (b - a);
-            if (bridged != nullptr) (*bridged)[static_cast<std::size_t>(node(l, m))] = true;
-            ++filled;
-          }
-        }
-        last = k;
-      }
-    }
-  };
-  pass(g.ny, g.nx, g.dx, [&](std::int64_t j, std::int64_t i) { return g.Index(i, j); });
-  pass(g.nx, g.ny, g.dy, [&](std::int64_t i, std::int64_t j) { return g.Index(i, j); });
-  return filled;
-}
-
 void Fail(ProcedurePlan* plan, ProcedureStatus status, std::string message) {
   plan->status = status;
   plan->message = std::move(message);
@@ -244,7 +203,7 @@ double AxialRadius(const ToolDescription& tool) {
   return r;
 }
 
-// The tip's speed limit of a phase kept by a phase plan (the fastest it moves, for the report).
+// The fastest the tip moves in a planned phase (for the report, beside the phase's limit).
 void Finish(ProcedurePhase* phase) {
   phase->tip_speed = 0.0;
   for (const MotionSegment& s : phase->plan.segments) {
@@ -252,26 +211,28 @@ void Finish(ProcedurePhase* phase) {
   }
 }
 
-// A phase made of straight segments through `points`, each slowed to `speed`, validated on
-// `problem` (whose start is replaced by each segment's start).
-MotionPlan StraightPhase(const PlanningProblem& problem, const std::vector<Configuration>& points,
-                         const std::vector<std::string>& names, double speed, double rate) {
-  MotionPlan plan;
-  plan.status = PlanStatus::kSolved;
-  plan.planner = "none";
-  for (std::size_t k = 0; k + 1 < points.size(); ++k) {
-    const PlanningProblem p = problem.WithStart(points[k]);
-    SplineTrajectory t = StraightMotion(p, points[k], points[k + 1]);
-    LimitTipSpeed(p, &t, speed, rate);
-    MotionPlan one = SegmentPlan(p, names[k], std::move(t), rate);
-    plan.validate_time += one.validate_time;
-    plan.total_time += one.total_time;
-    if (!one.ok()) return one;
-    plan.path.push_back(points[k]);
-    plan.segments.push_back(std::move(one.segments.front()));
+// The straight motion from a to b slowed to `speed`, validated on `problem` from a.
+MotionPlan StraightSegment(const PlanningProblem& problem, const Configuration& a,
+                           const Configuration& b, std::string name, double speed, double rate) {
+  const PlanningProblem from_a = problem.WithStart(a);
+  SplineTrajectory t = StraightMotion(from_a, a, b);
+  LimitTipSpeed(from_a, &t, speed, rate);
+  return SegmentPlan(from_a, std::move(name), std::move(t), rate);
+}
+
+// `next`'s segments after `plan`'s (its status and message when it failed), times added.
+void Append(MotionPlan* plan, MotionPlan next) {
+  if (!next.ok()) {
+    plan->status = next.status;
+    plan->message = std::move(next.message);
   }
-  plan.path.push_back(points.back());
-  return plan;
+  for (MotionSegment& s : next.segments) plan->segments.push_back(std::move(s));
+  if (!next.path.empty()) plan->path.push_back(next.path.back());
+  plan->plan_time += next.plan_time;
+  plan->optimize_time += next.optimize_time;
+  plan->validate_time += next.validate_time;
+  plan->total_time += next.total_time;
+  plan->optimizer_iterations += next.optimizer_iterations;
 }
 
 // The arm: nominal, docked with its RCM on the incision aimed at the targets (DockingPose), or
@@ -474,18 +435,10 @@ void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
   // when planned, brings the line back through the incision at the end.)
   Configuration x_out = Inserted(x_pre, entry - x_pre[kD3]);
   if (plan->stage_dofs) x_out = Recentred(far, x_out);
-  MotionPlan out_of_retina =
-      StraightPhase(near, {x_final, x_pre}, {"out_of_retina"}, task.speeds.retract, kRate);
-  MotionPlan back =
-      StraightPhase(far, {x_pre, x_out}, {"to_the_wound"}, task.speeds.retract, kRate);
-  retract.plan = out_of_retina;
-  if (out_of_retina.ok() && back.ok()) {
-    for (MotionSegment& s : back.segments) retract.plan.segments.push_back(std::move(s));
-    retract.plan.validate_time += back.validate_time;
-    retract.plan.total_time += back.total_time;
-    retract.plan.path.push_back(x_out);
-  } else if (out_of_retina.ok()) {
-    retract.plan = back;
+  retract.plan = StraightSegment(near, x_final, x_pre, "out_of_retina", task.speeds.retract, kRate);
+  if (retract.plan.ok()) {
+    Append(&retract.plan,
+           StraightSegment(far, x_pre, x_out, "to_the_wound", task.speeds.retract, kRate));
   }
   const bool retract_ok = retract.plan.ok();
   if (retract_ok) Finish(&retract);
@@ -601,8 +554,11 @@ MotionPlan ProcedurePlan::Combined() const {
       all.message = phase.name + ": " + phase.plan.message;
     }
     for (const MotionSegment& s : phase.plan.segments) {
-      MotionSegment named = s;
+      MotionSegment named;  // the samples left out: Samples() joins them
       named.name = phase.name + "/" + s.name;
+      named.trajectory = s.trajectory;
+      named.validation = s.validation;
+      named.rcm_bound = s.rcm_bound;
       all.segments.push_back(std::move(named));
     }
     all.plan_time += phase.plan.plan_time;
@@ -620,9 +576,16 @@ MotionPlan ProcedurePlan::Combined() const {
 }
 
 TrajectorySamples ProcedurePlan::Samples() const {
-  MotionPlan planned;
-  for (const auto& [phase, segment] : PlannedSegments(*this)) planned.segments.push_back(*segment);
-  return planned.Samples();
+  std::vector<const MotionSegment*> planned;
+  for (const auto& [phase, segment] : PlannedSegments(*this)) planned.push_back(segment);
+  return JoinSamples(planned);
+}
+
+const PlanningProblem* ProcedurePlan::FirstProblem() const {
+  for (const ProcedurePhase& p : phases) {
+    if (p.problem) return &*p.problem;
+  }
+  return nullptr;
 }
 
 std::vector<double> ProcedurePlan::D5() const {
@@ -797,10 +760,7 @@ nlohmann::ordered_json ProcedureReport(const ProcedurePlan& plan,
   } else {
     j["criteria"] = nullptr;
   }
-  const PlanningProblem* any = nullptr;
-  for (const ProcedurePhase& p : plan.phases) {
-    if (p.problem && any == nullptr) any = &*p.problem;
-  }
+  const PlanningProblem* any = plan.FirstProblem();
   j["plan"] = any != nullptr ? PlanReport(*any, plan.Combined(), trajectory_file) : Json(nullptr);
   Json phases = Json::array();
   for (const ProcedurePhase& p : plan.phases) {
@@ -830,10 +790,7 @@ std::vector<std::filesystem::path> WriteProcedureFiles(const ProcedurePlan& plan
   std::filesystem::create_directories(dir, error);
   if (error) throw std::runtime_error("cannot create " + dir.string() + ": " + error.message());
   std::vector<std::filesystem::path> files;
-  const PlanningProblem* any = nullptr;
-  for (const ProcedurePhase& p : plan.phases) {
-    if (p.problem && any == nullptr) any = &*p.problem;
-  }
+  const PlanningProblem* any = plan.FirstProblem();
   const TrajectorySamples samples = plan.Samples();
   PictureOptions pictures;
   pictures.bscans = 0;

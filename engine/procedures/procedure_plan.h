@@ -129,8 +129,12 @@ struct ProcedurePlan {
   [[nodiscard]] TrajectorySamples Samples() const;
   /// d5 at each of Samples() [m].
   [[nodiscard]] std::vector<double> D5() const;
-  /// All phases' segments as one motion plan (for the planning report's whole-plan figures).
+  /// All phases' segments as one motion plan, their samples left out (for the planning
+  /// report's whole-plan figures; Samples() joins the samples).
   [[nodiscard]] MotionPlan Combined() const;
+  /// The first phase's problem (its DOFs and tool line name the trajectory's columns); null
+  /// when no phase was planned.
+  [[nodiscard]] const PlanningProblem* FirstProblem() const;
 };
 
 /// The dry run of a task (README "Dry run"): loads the eye, segments it, builds the anatomy

@@ -388,4 +388,42 @@ void CorrectToolPose(const ImageToGeometry& map, Eigen::Vector3d* p_M_tip,
   *z_M_tool = (*p_M_tip - back).normalized();
 }
 
+std::int64_t BridgeGaps(GeometricScan* scan, const std::string& label, double max_gap,
+                        std::vector<bool>* bridged) {
+  GeometricSurface* s = nullptr;
+  for (GeometricSurface& candidate : scan->surfaces) {
+    if (candidate.label == label) s = &candidate;
+  }
+  if (s == nullptr) return 0;
+  const LateralGrid& g = scan->grid;
+  std::int64_t filled = 0;
+  const auto pass = [&](std::int64_t lines, std::int64_t length, double spacing, auto&& node) {
+    const auto longest = static_cast<std::int64_t>(std::floor(max_gap / spacing));
+    for (std::int64_t l = 0; l < lines; ++l) {
+      std::int64_t last = -1;  // the last present node along the line
+      for (std::int64_t k = 0; k < length; ++k) {
+        const std::int64_t n = node(l, k);
+        if (!scan->in_view[n]) {
+          last = -1;
+          continue;
+        }
+        if (!std::isfinite(s->z[n])) continue;
+        if (last >= 0 && k - last > 1 && k - last - 1 <= longest) {
+          const float a = s->z[node(l, last)], b = s->z[n];
+          for (std::int64_t m = last + 1; m < k; ++m) {
+            const float f = static_cast<float>(m - last) / static_cast<float>(k - last);
+            s->z[node(l, m)] = a + f * (b - a);
+            if (bridged != nullptr) (*bridged)[static_cast<std::size_t>(node(l, m))] = true;
+            ++filled;
+          }
+        }
+        last = k;
+      }
+    }
+  };
+  pass(g.ny, g.nx, g.dx, [&](std::int64_t j, std::int64_t i) { return g.Index(i, j); });
+  pass(g.nx, g.ny, g.dy, [&](std::int64_t i, std::int64_t j) { return g.Index(i, j); });
+  return filled;
+}
+
 }  // namespace sclera

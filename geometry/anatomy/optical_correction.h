@@ -90,4 +90,13 @@ class ImageToGeometry {
 void CorrectToolPose(const ImageToGeometry& map, Eigen::Vector3d* p_M_tip,
                      Eigen::Vector3d* z_M_tool);
 
+/// Bridges the short gaps the segmentation left in a surface of the scan (no convincing edge in
+/// a few columns between columns where it found one): along each grid row, then each column, a
+/// run of absent nodes at most `max_gap` long [m] between two present ones, every node of the run
+/// in view, gets the straight line between them. A run that reaches the scan's edge or a node out
+/// of view stays absent. Each node filled is marked in `bridged` (one flag per grid node) when
+/// given. Returns the nodes filled; 0 when the scan has no surface of that label.
+std::int64_t BridgeGaps(GeometricScan* scan, const std::string& label, double max_gap,
+                        std::vector<bool>* bridged = nullptr);
+
 }  // namespace sclera

@@ -20,6 +20,20 @@ using test::MakeScan;
 // 3 mm × 2.5 mm at 25 µm, centred on the origin.
 const LateralGrid kGrid{121, 101, -1.5 * kMm, -1.25 * kMm, 25 * kUm, 25 * kUm};
 
+// z0 + R − √(R² − x² − y²): a surface curving down away from the axis.
+test::SurfaceFn Dome(double z0, double R) {
+  return [z0, R](double x, double y) { return z0 + R - std::sqrt(R * R - x * x - y * y); };
+}
+
+// Anterior: a cornea over a lens (over kGrid), every surface a dome.
+GeometricScan DomedLensScan() {
+  return MakeScan({{"cornea_anterior", Dome(0.2 * kMm, 8 * kMm)},
+                   {"cornea_posterior", Dome(0.9 * kMm, 7 * kMm)},
+                   {"lens_anterior", Dome(1.4 * kMm, 10 * kMm)},
+                   {"lens_posterior", Dome(2.1 * kMm, 12 * kMm)}},
+                  kGrid, 2.4 * kMm);
+}
+
 AnatomyOptions Fast() {
   AnatomyOptions o;
   o.build_octree = false;
@@ -263,14 +277,7 @@ TEST(AnatomyModel, UnknownBeneathARaisedIrisColumnIsTheDistanceToItsWall) {
 
 TEST(AnatomyModel, OctreeLabelsMatchTheRegionsAndKeepAThinCapsule) {
   // Anterior: cornea, then a lens whose posterior capsule (12 µm) is thinner than a voxel.
-  const auto dome = [](double z0, double R) {
-    return [z0, R](double x, double y) { return z0 + R - std::sqrt(R * R - x * x - y * y); };
-  };
-  const GeometricScan scan = MakeScan({{"cornea_anterior", dome(0.2 * kMm, 8 * kMm)},
-                                       {"cornea_posterior", dome(0.9 * kMm, 7 * kMm)},
-                                       {"lens_anterior", dome(1.4 * kMm, 10 * kMm)},
-                                       {"lens_posterior", dome(2.1 * kMm, 12 * kMm)}},
-                                      kGrid, 2.4 * kMm);
+  const GeometricScan scan = DomedLensScan();
   AnatomyOptions options;
   options.resolution = 20 * kUm;
   const AnatomyModel model(scan, EyeKind::kAnterior, options);
@@ -288,7 +295,7 @@ TEST(AnatomyModel, OctreeLabelsMatchTheRegionsAndKeepAThinCapsule) {
     for (const GeometricSurface& s : scan.surfaces) {
       const double h =
           s.label == "lens_posterior" || s.label == "lens_anterior" ? 80 * kUm : 40 * kUm;
-      near = near || std::abs(p.z() - dome(0, 1)(0, 0) - 0) < 0 ||
+      near = near || std::abs(p.z() - Dome(0, 1)(0, 0) - 0) < 0 ||
              std::abs(model.SignedDistance(Tissue::kCornea, p).distance) < h ||
              std::abs(model.SignedDistance(Tissue::kCapsule, p).distance) < h;
     }
@@ -321,24 +328,17 @@ TEST(AnatomyModel, OctreeLabelsMatchTheRegionsAndKeepAThinCapsule) {
 // anterior surface, outside the capsule stays; the capsule's distance from the lens' middle is
 // then the posterior capsule's, not the opened anterior one's.
 TEST(AnatomyModel, ACapsulorhexisOpensTheAnteriorCapsuleWithinItsRadius) {
-  const auto dome = [](double z0, double R) {
-    return [z0, R](double x, double y) { return z0 + R - std::sqrt(R * R - x * x - y * y); };
-  };
-  const GeometricScan scan = MakeScan({{"cornea_anterior", dome(0.2 * kMm, 8 * kMm)},
-                                       {"cornea_posterior", dome(0.9 * kMm, 7 * kMm)},
-                                       {"lens_anterior", dome(1.4 * kMm, 10 * kMm)},
-                                       {"lens_posterior", dome(2.1 * kMm, 12 * kMm)}},
-                                      kGrid, 2.4 * kMm);
+  const GeometricScan scan = DomedLensScan();
   AnatomyOptions closed = Fast();
   AnatomyOptions open = Fast();
   open.capsulorhexis = AnatomyOptions::Capsulorhexis{Eigen::Vector2d::Zero(), 1 * kMm};
   const AnatomyModel before(scan, EyeKind::kAnterior, closed);
   const AnatomyModel after(scan, EyeKind::kAnterior, open);
   const Eigen::Vector3d in_capsule(0.2 * kMm, 0.1 * kMm,
-                                   dome(1.4 * kMm, 10 * kMm)(0.2 * kMm, 0.1 * kMm) + 20 * kUm);
+                                   Dome(1.4 * kMm, 10 * kMm)(0.2 * kMm, 0.1 * kMm) + 20 * kUm);
   EXPECT_EQ(before.LabelAt(in_capsule), Tissue::kCapsule);
   EXPECT_EQ(after.LabelAt(in_capsule), Tissue::kLens);
-  const Eigen::Vector3d rim(1.2 * kMm, 0.0, dome(1.4 * kMm, 10 * kMm)(1.2 * kMm, 0.0) + 20 * kUm);
+  const Eigen::Vector3d rim(1.2 * kMm, 0.0, Dome(1.4 * kMm, 10 * kMm)(1.2 * kMm, 0.0) + 20 * kUm);
   EXPECT_EQ(after.LabelAt(rim), Tissue::kCapsule);
   // From the lens' middle on the axis: 0.31 mm to the closed anterior capsule's underside
   // (1.44 mm), 0.338 mm to the posterior capsule (2.1 mm less its 12 µm) once it is open.

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <gtest/gtest.h>
 
@@ -234,6 +235,46 @@ TEST(ImageToGeometry, CorrectsAToolLocalizedInAnOpticalPathScan) {
     // geometric scans): fitting in geometry is what remains.
     EXPECT_LT(fixed_tip, 0.1 * kMm) << seed;
   }
+}
+
+// A plane with gaps: a short run (3 nodes, 75 µm) is bridged exactly (the plane is linear along
+// it); a 10 × 10 block, a run reaching the edge and a run crossing a node out of view are not.
+TEST(BridgeGaps, FillsShortGapsOnlyBetweenFoundNodes) {
+  const LateralGrid grid{40, 30, 0.0, 0.0, 25 * kUm, 25 * kUm};
+  const auto plane = [&](std::int64_t i, std::int64_t j) {
+    return static_cast<float>(1 * kMm + 0.1 * grid.X(i) - 0.05 * grid.Y(j));
+  };
+  GeometricScan scan;
+  scan.grid = grid;
+  scan.in_view.assign(grid.size(), true);
+  scan.bottom.assign(grid.size(), static_cast<float>(2 * kMm));
+  GeometricSurface rpe{"rpe", std::vector<float>(grid.size())};
+  for (std::int64_t j = 0; j < grid.ny; ++j) {
+    for (std::int64_t i = 0; i < grid.nx; ++i) rpe.z[grid.Index(i, j)] = plane(i, j);
+  }
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (std::int64_t i = 5; i < 8; ++i) rpe.z[grid.Index(i, 3)] = nan;  // short
+  for (std::int64_t j = 10; j < 20; ++j) {
+    for (std::int64_t i = 10; i < 20; ++i) rpe.z[grid.Index(i, j)] = nan;  // block
+  }
+  // In the last row and the first, where no column has a found node on both sides either.
+  for (std::int64_t i = 36; i < 40; ++i) rpe.z[grid.Index(i, 29)] = nan;  // to the edge
+  for (std::int64_t i = 25; i < 28; ++i) rpe.z[grid.Index(i, 0)] = nan;   // across an unseen node
+  scan.in_view[grid.Index(26, 0)] = false;
+  scan.surfaces = {rpe};
+  std::vector<bool> bridged(grid.size(), false);
+  const std::int64_t filled = BridgeGaps(&scan, "rpe", 0.12 * kMm, &bridged);
+  const std::vector<float>& z = scan.surfaces[0].z;
+  EXPECT_EQ(filled, 3);
+  for (std::int64_t i = 5; i < 8; ++i) {
+    EXPECT_NEAR(z[grid.Index(i, 3)], plane(i, 3), 1e-9);
+    EXPECT_TRUE(bridged[grid.Index(i, 3)]);
+  }
+  EXPECT_TRUE(std::isnan(z[grid.Index(15, 15)]));
+  EXPECT_TRUE(std::isnan(z[grid.Index(38, 29)]));
+  EXPECT_TRUE(std::isnan(z[grid.Index(25, 0)]));
+  EXPECT_EQ(std::count(bridged.begin(), bridged.end(), true), 3);
+  EXPECT_EQ(BridgeGaps(&scan, "ilm", 0.12 * kMm), 0);  // no such surface
 }
 
 }  // namespace
