@@ -15,11 +15,15 @@ namespace sclera {
 /// singularity, where the smallest error in direction needs any θ1 (whose range is 70°).
 [[nodiscard]] JointVector DockingJoints(const RobotDescription& robot);
 
-/// Where to dock an arm for a task: its base frame B (the RCM, at stage home) on the incision,
-/// turned so that the tool axis at DockingJoints (d3 and θ4 do not turn it) points at the
-/// targets' mean direction from the incision, and rolled about that
-/// direction so that joint 1's drive (on its axis, −z_B from the RCM, out of the eye) stands as
-/// high as it can (toward −z_M, the microscope's side). X_MB.
+/// Where to dock an arm for a task: its base frame B (the RCM, at stage home) on the incision.
+/// Centred first: turned so that the tool axis at DockingJoints (d3 and θ4 do not turn it)
+/// points at the targets' mean direction from the incision, and rolled about that direction so
+/// that joint 1's drive (on its axis, −z_B from the RCM, out of the eye) stands as high as it
+/// can (toward −z_M, the microscope's side). When that does not reach every target (a region,
+/// such as a lens, wider than the mechanism's cone about one direction), the orientation that
+/// reaches the most of them with the nominal arm, then with the most room to θ1's and θ2's
+/// limits: joint 1's axis within 45° of the mean direction and pointing down into the eye, any
+/// turn about it (searched on a grid of 7.5°, refined to 0.6°). X_MB.
 [[nodiscard]] RigidTransform DockingPose(const RobotDescription& robot, const std::string& arm,
                                          const Eigen::Vector3d& p_M_incision,
                                          std::span<const Eigen::Vector3d> targets_M);

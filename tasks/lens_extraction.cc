@@ -23,15 +23,16 @@ double SurfaceDepth(const GeometricScan& scan, const GeometricSurface& s, double
 }
 
 // A point the sweep may visit: inside the capsulorhexis, below the lens' front (where it is
-// seen) and the margin above the fitted posterior capsule.
+// seen) and at least the margin inside the fitted posterior capsule (its sphere: the distance
+// from inside is the radius less the distance from the centre).
 bool InSweepRegion(const LensExtractionSpec& spec, const GeometricScan& scan,
                    const GeometricSurface& front_surface, const CapsuleFit& capsule,
                    const Eigen::Vector2d& axis_M, double capsule_margin, const Eigen::Vector3d& p) {
   if ((p.head<2>() - axis_M).norm() > spec.capsulorhexis_radius) return false;
   const double front = SurfaceDepth(scan, front_surface, p.x(), p.y());
   const double back = capsule.Depth(p.x(), p.y());
-  return std::isfinite(front) && std::isfinite(back) && p.z() >= front &&
-         p.z() <= back - capsule_margin;
+  return std::isfinite(front) && std::isfinite(back) && p.z() >= front && p.z() <= back &&
+         capsule.Clearance(p) >= capsule_margin;
 }
 
 }  // namespace
@@ -41,6 +42,10 @@ double CapsuleFit::Depth(double x, double y) const {
       (x - centre_M.x()) * (x - centre_M.x()) + (y - centre_M.y()) * (y - centre_M.y());
   if (!ok || r2 > radius * radius) return kNaN;
   return centre_M.z() + std::sqrt(radius * radius - r2);
+}
+
+double CapsuleFit::Clearance(const Eigen::Vector3d& p_M) const {
+  return ok ? radius - (p_M - centre_M).norm() : kNaN;
 }
 
 CapsuleFit FitPosteriorCapsule(const GeometricScan& scan, const Eigen::Vector2d& axis_M,
@@ -148,32 +153,59 @@ SweepCoverage MeasureSweepCoverage(const LensExtractionSpec& spec, const Geometr
                                    const CapsuleFit& capsule, const Eigen::Vector2d& axis_M,
                                    double capsule_margin, const std::vector<SweepLayer>& layers,
                                    double spacing) {
+  std::vector<Eigen::Vector3d> points;
+  for (const SweepLayer& layer : layers) {
+    points.insert(points.end(), layer.waypoints.begin(), layer.waypoints.end());
+  }
+  return MeasureSweepCoverage(spec, scan, capsule, axis_M, capsule_margin, points, spacing);
+}
+
+SweepCoverage MeasureSweepCoverage(const LensExtractionSpec& spec, const GeometricScan& scan,
+                                   const CapsuleFit& capsule, const Eigen::Vector2d& axis_M,
+                                   double capsule_margin, std::span<const Eigen::Vector3d> points,
+                                   double spacing,
+                                   const std::function<bool(const Eigen::Vector3d&)>& counted) {
   SweepCoverage c;
   const GeometricSurface* la = scan.Find("lens_anterior");
-  if (la == nullptr || !capsule.ok) return c;
+  if (la == nullptr || !capsule.ok || !(spacing > 0.0)) return c;
   const double reach = std::hypot(0.5 * spec.track_spacing, 0.5 * spec.layer_thickness);
   const double front = SurfaceDepth(scan, *la, axis_M.x(), axis_M.y());
   const double back = capsule.Depth(axis_M.x(), axis_M.y());
   if (!std::isfinite(front) || !std::isfinite(back)) return c;
+  // The lattice: x, y over the capsulorhexis' square, z from half a spacing below the front to
+  // the capsule's back on the axis. A sample is swept when a point lies within `reach`: every
+  // point marks the samples of the ball about it.
   const double R = spec.capsulorhexis_radius;
-  for (double z = front + 0.5 * spacing; z <= back; z += spacing) {
-    for (double y = axis_M.y() - R; y <= axis_M.y() + R; y += spacing) {
-      for (double x = axis_M.x() - R; x <= axis_M.x() + R; x += spacing) {
-        const Eigen::Vector3d q(x, y, z);
-        if (!InSweepRegion(spec, scan, *la, capsule, axis_M, capsule_margin, q)) continue;
-        ++c.samples;
-        bool swept = false;
-        for (const SweepLayer& layer : layers) {
-          if (std::abs(layer.depth - z) > reach) continue;
-          for (const Eigen::Vector3d& w : layer.waypoints) {
-            if ((w - q).squaredNorm() <= reach * reach) {
-              swept = true;
-              break;
-            }
-          }
-          if (swept) break;
+  const Eigen::Vector3d origin(axis_M.x() - R, axis_M.y() - R, front + 0.5 * spacing);
+  const int nx = static_cast<int>(std::floor(2 * R / spacing)) + 1, ny = nx;
+  const int nz = std::max(0, static_cast<int>(std::floor((back - origin.z()) / spacing)) + 1);
+  if (nz == 0) return c;
+  const auto index = [&](int i, int j, int k) {
+    return (static_cast<std::size_t>(k) * ny + j) * nx + i;
+  };
+  std::vector<bool> swept(static_cast<std::size_t>(nx) * ny * nz, false);
+  const int span = static_cast<int>(std::ceil(reach / spacing));
+  for (const Eigen::Vector3d& w : points) {
+    const Eigen::Vector3d g = (w - origin) / spacing;
+    const int ci = static_cast<int>(std::lround(g.x())), cj = static_cast<int>(std::lround(g.y())),
+              ck = static_cast<int>(std::lround(g.z()));
+    for (int k = std::max(0, ck - span); k <= std::min(nz - 1, ck + span); ++k) {
+      for (int j = std::max(0, cj - span); j <= std::min(ny - 1, cj + span); ++j) {
+        for (int i = std::max(0, ci - span); i <= std::min(nx - 1, ci + span); ++i) {
+          const Eigen::Vector3d q = origin + spacing * Eigen::Vector3d(i, j, k);
+          if ((w - q).squaredNorm() <= reach * reach) swept[index(i, j, k)] = true;
         }
-        c.swept += swept ? 1 : 0;
+      }
+    }
+  }
+  for (int k = 0; k < nz; ++k) {
+    for (int j = 0; j < ny; ++j) {
+      for (int i = 0; i < nx; ++i) {
+        const Eigen::Vector3d q = origin + spacing * Eigen::Vector3d(i, j, k);
+        if (!InSweepRegion(spec, scan, *la, capsule, axis_M, capsule_margin, q)) continue;
+        if (counted && !counted(q)) continue;
+        ++c.samples;
+        c.swept += swept[index(i, j, k)] ? 1 : 0;
       }
     }
   }

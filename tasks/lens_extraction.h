@@ -1,5 +1,7 @@
 #pragma once
 
+#include <functional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -23,6 +25,9 @@ struct CapsuleFit {
   int samples = 0;
   /// Where the fitted capsule lies at (x, y) in M: the sphere's deeper cap (NaN beyond it).
   [[nodiscard]] double Depth(double x, double y) const;
+  /// The distance from a point inside the sphere to it (negative outside) [m]: the clearance to
+  /// the posterior capsule of a point above it.
+  [[nodiscard]] double Clearance(const Eigen::Vector3d& p_M) const;
 };
 
 /// Least squares (algebraic, then refined geometrically by Gauss–Newton) over the scan's
@@ -41,7 +46,7 @@ struct SweepLayer {
 /// (its apex) in steps of layer_thickness, each a spiral about the axis or a raster along x_M
 /// with track_spacing between tracks (waypoints at most track_spacing apart along them), kept
 /// within the capsulorhexis radius, below the lens' anterior surface and at least
-/// `capsule_margin` above the fitted posterior capsule (where that region clips a track,
+/// `capsule_margin` from the fitted posterior capsule (where that region clips a track,
 /// consecutive waypoints may lie farther apart). Layers with nothing left are omitted.
 [[nodiscard]] std::vector<SweepLayer> PlanLensSweep(const LensExtractionSpec& spec,
                                                     const GeometricScan& scan,
@@ -50,9 +55,10 @@ struct SweepLayer {
                                                     double capsule_margin);
 
 /// How much of the lens the sweep reaches: the lens within the capsulorhexis, below its front
-/// and at least the margin above the fitted capsule (where the tip may go), sampled on a lattice
-/// of `spacing`; a sample is swept when a waypoint lies within half a track cell's diagonal,
-/// √((track_spacing/2)² + (layer_thickness/2)²), of it. The success criterion asks ≥ 95 %.
+/// and at least the margin inside the fitted capsule (where the tip may go), sampled on a
+/// lattice of `spacing`; a sample is swept when a waypoint lies within half a track cell's
+/// diagonal, √((track_spacing/2)² + (layer_thickness/2)²), of it. The success criterion asks
+/// ≥ 95 %.
 struct SweepCoverage {
   int samples = 0;
   int swept = 0;
@@ -64,6 +70,13 @@ struct SweepCoverage {
     const LensExtractionSpec& spec, const GeometricScan& scan, const CapsuleFit& capsule,
     const Eigen::Vector2d& axis_M, double capsule_margin, const std::vector<SweepLayer>& layers,
     double spacing = 50e-6);
+/// The same for any points the tip visits (a planned trajectory's tip, sampled more finely than
+/// the reach), counting only the lens samples for which `counted` holds when it is given (the
+/// lens the tool can reach).
+[[nodiscard]] SweepCoverage MeasureSweepCoverage(
+    const LensExtractionSpec& spec, const GeometricScan& scan, const CapsuleFit& capsule,
+    const Eigen::Vector2d& axis_M, double capsule_margin, std::span<const Eigen::Vector3d> points,
+    double spacing, const std::function<bool(const Eigen::Vector3d&)>& counted = {});
 
 /// The tool roll θ4 that turns a port (its direction in the tool frame T, e.g. the I/A tip's
 /// aspiration port) as nearly as it can toward `toward_M` — for lens extraction −z_M, away from

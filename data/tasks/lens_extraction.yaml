@@ -29,6 +29,6 @@ planner:
 lens_extraction:
   capsulorhexis_radius: 2.5 mm
   pattern: spiral               # spiral | raster
-  layer_thickness: 0.25 mm
-  track_spacing: 0.3 mm
+  layer_thickness: 0.5 mm
+  track_spacing: 1 mm
   aspiration: {idle: 0 mL/min, sweep: 25 mL/min}

@@ -69,6 +69,15 @@ int RunPlan(const PlanCliOptions& o, std::ostream& out, std::ostream& err) {
           c.depth_error * 1e6, std::abs(c.depth_error) <= 5e-6 ? "yes" : "no",
           c.lateral_error * 1e6, c.in_retina ? "yes" : "no", plan->rpe_clearance * 1e6);
     }
+    if (plan->lens && plan->lens->swept.samples > 0) {
+      const ProcedurePlan::LensGeometry& l = *plan->lens;
+      out << fmt::format(
+          "  criteria: {:.1f} % of the lens the tool can reach swept (95 % asked), its least "
+          "clearance to the posterior capsule {:.3f} mm (margin {:.3f} mm); {:.1f} % of the lens "
+          "within the tool's reach from this incision\n",
+          100.0 * l.swept.fraction(), l.capsule_clearance * 1e3, l.capsule_margin * 1e3,
+          100.0 * l.reachable_fraction());
+    }
     out << fmt::format("  {:.1f} s of motion, planned in {:.2f} s; written to {}\n", duration,
                        plan->timing.total, o.out);
   }

@@ -255,6 +255,38 @@ bool DockAndCheckReach(ProcedurePlan* plan, const std::vector<Eigen::Vector3d>& 
   return true;
 }
 
+// The phase appended to the plan, its tip speed found; false, with the status saying which
+// phase failed and why, when it was not planned.
+bool AddPhase(ProcedurePlan* plan, ProcedurePhase phase) {
+  const bool ok = phase.plan.ok();
+  if (ok) Finish(&phase);
+  plan->phases.push_back(std::move(phase));
+  const ProcedurePhase& p = plan->phases.back();
+  if (!ok) {
+    Fail(plan, ProcedureStatus::kPlanFailed,
+         fmt::format("{}: {}: {}", p.name, ToString(p.plan.status), p.plan.message));
+  }
+  return ok;
+}
+
+// The wound: the port radius, the wound along the ray toward `toward` (WoundDepth, with the
+// tool's largest radius) and 0.1 mm. False, with the status set, when the ray finds no free
+// space.
+bool PlaceWound(ProcedurePlan* plan, const AnatomyModel& model, const Eigen::Vector3d& toward,
+                std::string_view what) {
+  const double wound = WoundDepth(model, plan->p_M_incision, toward, AxialRadius(plan->tool));
+  if (!std::isfinite(wound)) {
+    Fail(plan, ProcedureStatus::kNoIncision,
+         fmt::format("the incision at [{:.3f}, {:.3f}, {:.3f}] mm opens onto no free space "
+                     "toward {} within 5 mm",
+                     plan->p_M_incision.x() * 1e3, plan->p_M_incision.y() * 1e3,
+                     plan->p_M_incision.z() * 1e3, what));
+    return false;
+  }
+  plan->port_radius = wound + 0.1 * kMm;
+  return true;
+}
+
 void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
   const TaskSpec& task = plan->task;
   const SubretinalInjectionSpec& spec = *task.subretinal_injection;
@@ -287,16 +319,7 @@ void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
   // field enters the retina (the procedure's target, not an obstacle) and keeps clear of the
   // RPE by its own check on the scan's model.
   const AnatomyModel& path_model = plan->path_model ? *plan->path_model : *plan->model;
-  const double wound =
-      WoundDepth(path_model, plan->p_M_incision, g.p_M_pre_injection, AxialRadius(plan->tool));
-  if (!std::isfinite(wound)) {
-    return Fail(plan, ProcedureStatus::kNoIncision,
-                fmt::format("the incision at [{:.3f}, {:.3f}, {:.3f}] mm opens onto no free space "
-                            "toward the target within 5 mm",
-                            plan->p_M_incision.x() * 1e3, plan->p_M_incision.y() * 1e3,
-                            plan->p_M_incision.z() * 1e3));
-  }
-  plan->port_radius = wound + 0.1 * kMm;
+  if (!PlaceWound(plan, path_model, g.p_M_pre_injection, "the target")) return;
   const IncisionPort port{plan->p_M_incision, plan->port_radius, true};
   plan->far_checker = std::make_unique<ToolCollisionChecker>(path_model, plan->tool, port);
   TissueSet near_obstacles = TissueSet::Obstacles();
@@ -345,16 +368,9 @@ void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
   approach.problem = far;
   approach.plan = PlanMotion(far, mo);
   approach.max_tip_speed = task.speeds.approach;
-  if (!approach.plan.ok()) {
-    Fail(plan, ProcedureStatus::kPlanFailed,
-         fmt::format("approach: {}: {}", ToString(approach.plan.status), approach.plan.message));
-    plan->phases.push_back(std::move(approach));
-    return;
-  }
-  Finish(&approach);
-  const TrajectorySamples& last = approach.plan.segments.back().samples;
+  if (!AddPhase(plan, std::move(approach))) return;
+  const TrajectorySamples& last = plan->phases.back().plan.segments.back().samples;
   const Configuration x_pre = last.q.col(last.size() - 1);
-  plan->phases.push_back(std::move(approach));
 
   // Near field: along the tool's own line (the far field's end puts it through the target),
   // in steps of at most `step`, stopping at each.
@@ -478,34 +494,386 @@ Eigen::Vector2d LensApex(const GeometricScan& scan) {
   return apex;
 }
 
-// Lens extraction as far as this release takes it: the posterior capsule fitted, the sweep's
-// layers and their coverage, the arm docked and the reach of every waypoint checked. Its
-// phases are not planned yet: the status says so, with the geometry in the report.
-void PlanLensGeometry(ProcedurePlan* plan, const DryRunOptions& options) {
+// How far inside every margin the sweep's configurations keep the tool [m].
+constexpr double kSweepRoom = 20e-6;
+
+// The configuration that puts the tip at p (the calibrated arm's IK, warm-started from `seed`;
+// the stage held at the seed's), with the aspiration port turned as nearly as it can toward −z_M,
+// away from the posterior capsule; none when p is out of reach or the configuration breaks the
+// safety contract (its joint limits, the RCM bound, a margin with kSweepRoom to spare).
+std::optional<Configuration> TipConfiguration(const PlanningProblem& problem,
+                                              const Eigen::Vector3d& p, const Configuration& seed,
+                                              const std::optional<AspirationPort>& port) {
+  const CalibratedArm& arm = problem.arm();
+  const Eigen::Vector3d stage = problem.Stage(seed);
+  Configuration x = seed;
+  for (int pass = 0; pass < 2; ++pass) {
+    // The roll may move a calibrated tip a little: solved again with the roll chosen.
+    IkResult ik = arm.InverseKinematicsInM(p, x[kTheta4], stage, problem.Joints(x));
+    if (!Reached(ik.status)) ik = arm.InverseKinematicsInM(p, x[kTheta4], stage);
+    if (!Reached(ik.status)) return std::nullopt;
+    x.head<kArmDofs>() = ik.q;
+    if (!port) break;
+    x[kTheta4] = PortFacingRoll(arm, ik.q, stage, port->direction_T, -Eigen::Vector3d::UnitZ());
+  }
+  // With room to spare: the sweep between such points, and its validation, stay off the margins.
+  if (!problem.IsValid(x) || problem.MarginDistance(x) < kSweepRoom) return std::nullopt;
+  return x;
+}
+
+// The sweep's tip path through configurations: a layer's track (its waypoints in order, and
+// points at most `spacing` apart between them), each point with its own configuration; a run
+// is a stretch of consecutive points the tool can take. A run ends where a point cannot be taken
+// (out of reach, or the tool would break a margin there: the shaft against the iris or the
+// cornea, the tip against the capsule). Counts the waypoints taken.
+using SweepRun = std::vector<Configuration>;
+struct SweepRunPoints {
+  std::vector<SweepRun> runs;
+  std::vector<Eigen::Vector3d> tips;  ///< of every configuration in the runs
+};
+void AddSweepRuns(const PlanningProblem& problem, std::span<const Eigen::Vector3d> track,
+                  Configuration* seed, const std::optional<AspirationPort>& port, double spacing,
+                  SweepRunPoints* out, int* waypoints_taken) {
+  SweepRun run;
+  const auto close = [&] {
+    if (!run.empty()) out->runs.push_back(std::move(run));
+    run.clear();
+  };
+  const auto take = [&](const Eigen::Vector3d& p) {
+    const std::optional<Configuration> x =
+        TipConfiguration(problem, p, run.empty() ? *seed : run.back(), port);
+    if (!x) {
+      close();
+      return false;
+    }
+    *seed = *x;
+    run.push_back(*x);
+    out->tips.push_back(p);
+    return true;
+  };
+  for (std::size_t w = 0; w < track.size(); ++w) {
+    if (w > 0) {
+      const Eigen::Vector3d a = track[w - 1], b = track[w];
+      const int n = static_cast<int>(std::ceil((b - a).norm() / spacing - 1e-9));
+      for (int k = 1; k < n; ++k) take(a + (b - a) * (static_cast<double>(k) / n));
+    }
+    if (take(track[w]) && waypoints_taken != nullptr) ++*waypoints_taken;
+  }
+  close();
+}
+
+// The part of a layer the tool can reach that its runs leave unswept (the band beside the edge
+// of what it can reach, between the last track it takes and that edge): the points of `fill`
+// (the layer on a finer lattice) the tool can take farther than `reach` from every run's tip,
+// chained nearest-first from `from` into tracks of neighbours at most `link` apart, and swept as
+// further runs.
+void AddFillRuns(const PlanningProblem& problem, std::span<const Eigen::Vector3d> fill,
+                 Configuration* seed, const std::optional<AspirationPort>& port, double spacing,
+                 double reach, double link, SweepRunPoints* out) {
+  std::vector<Eigen::Vector3d> open;
+  for (const Eigen::Vector3d& p : fill) {
+    bool near = false;
+    for (const Eigen::Vector3d& t : out->tips) {
+      if ((t - p).squaredNorm() <= reach * reach) {
+        near = true;
+        break;
+      }
+    }
+    if (!near && TipConfiguration(problem, p, *seed, port)) open.push_back(p);
+  }
+  Eigen::Vector3d at = problem.ToolPose(*seed).translation();
+  while (!open.empty()) {
+    std::vector<Eigen::Vector3d> chain;
+    const auto nearest = [&](const Eigen::Vector3d& from) {
+      std::size_t best = 0;
+      for (std::size_t i = 1; i < open.size(); ++i) {
+        if ((open[i] - from).squaredNorm() < (open[best] - from).squaredNorm()) best = i;
+      }
+      return best;
+    };
+    for (std::size_t i = nearest(at);;) {
+      chain.push_back(open[i]);
+      open.erase(open.begin() + static_cast<std::ptrdiff_t>(i));
+      if (open.empty()) break;
+      i = nearest(chain.back());
+      if ((open[i] - chain.back()).norm() > link) break;
+    }
+    AddSweepRuns(problem, chain, seed, port, spacing, out, nullptr);
+    at = chain.back();
+  }
+}
+
+// A run swept at `speed`: its configurations as the control points of the uniform cubic
+// B-spline (the first and the last three times, so it starts and ends at rest). The points lie
+// `spacing` apart along the tip's path, so the knot spacing spacing / speed moves the tip at
+// about `speed`; it grows where a DOF's velocity, acceleration or jerk limit needs it (the
+// control points' differences bound them over the whole curve), and LimitTipSpeed keeps the
+// tip's speed at the samples.
+SplineTrajectory SweepTrajectory(const PlanningProblem& problem, const SweepRun& run,
+                                 double spacing, double speed, double rate) {
+  SplineTrajectory s;
+  const int n = static_cast<int>(run.size());
+  s.control.resize(run.front().size(), n + 4);
+  s.control.col(0) = s.control.col(1) = run.front();
+  for (int k = 0; k < n; ++k) s.control.col(k + 2) = run[static_cast<std::size_t>(k)];
+  s.control.col(n + 2) = s.control.col(n + 3) = run.back();
+  s.h = 1.0;
+  const Eigen::VectorXd v = s.VelocityBound(), acc = s.AccelerationBound(), j = s.JerkBound();
+  const DofLimits& l = problem.limits();
+  double h = spacing / speed;
+  for (int i = 0; i < s.dofs(); ++i) {
+    h = std::max({h, v[i] / l.velocity[i], std::sqrt(acc[i] / l.acceleration[i]),
+                  std::cbrt(j[i] / l.jerk[i])});
+  }
+  s.h = h * (1.0 + 1e-9);
+  LimitTipSpeed(problem.WithStart(run.front()), &s, speed, rate);
+  return s;
+}
+
+// The motion from a to b: straight in configuration space when that keeps the contract (the
+// joint box is convex: it stays within the limits), else planned and optimized to b's tip and
+// roll, then straight onto b itself. At most `speed` at the tip.
+MotionPlan MoveTo(const PlanningProblem& problem, const Configuration& a, const Configuration& b,
+                  std::string name, double speed, const MotionPlannerOptions& planner,
+                  double rate) {
+  MotionPlan straight = StraightSegment(problem, a, b, name, speed, rate);
+  if (straight.ok()) return straight;
+  GoalSpec goal;
+  goal.p_M_tip = problem.ToolPose(b).translation();
+  goal.tolerance = 1e-6;
+  goal.theta4 = b[kTheta4];
+  const PlanningProblem to_b(problem.arm(), problem.checker(), problem.p_M_incision(),
+                             problem.rcm_bound(), a, goal, problem.stage_dofs());
+  MotionPlannerOptions o = planner;
+  o.max_tip_speed = speed;
+  MotionPlan planned = PlanMotion(to_b, o);
+  if (!planned.ok()) return planned;
+  const TrajectorySamples& last = planned.segments.back().samples;
+  const Configuration end = last.q.col(last.size() - 1);
+  if ((end - b).cwiseAbs().maxCoeff() > 1e-9) {
+    Append(&planned, StraightSegment(problem, end, b, name + "_onto", speed, rate));
+  }
+  return planned;
+}
+
+// Lens extraction: the posterior capsule fitted, the sweep laid out and its coverage measured,
+// the arm docked and the reach of every waypoint checked; then the phases — insert (the tool
+// from the wound into the lens), one per layer (the sweep's runs, and the moves between them),
+// retract — each validated at 1 kHz against every obstacle but the lens, and the criteria: the
+// fraction of the lens the tool can reach that the planned tip sweeps, and its least clearance
+// to the posterior capsule.
+void PlanLens(ProcedurePlan* plan, const DryRunOptions& options) {
   const TaskSpec& task = plan->task;
   const LensExtractionSpec& spec = *task.lens_extraction;
   ProcedurePlan::LensGeometry& lens = *plan->lens;
+  constexpr double kRate = 1000.0;
+  constexpr double kPathSpacing = 0.1 * kMm;  // between the sweep's configurations
   Progress(options, "fitting the posterior capsule and laying out the sweep", 0.4);
   lens.capsule = FitPosteriorCapsule(plan->scan, lens.axis_M, spec.capsulorhexis_radius);
   if (!lens.capsule.ok) return Fail(plan, ProcedureStatus::kNoTarget, lens.capsule.why);
-  const double margin = task.margins[static_cast<int>(Tissue::kCapsule)];
-  lens.layers = PlanLensSweep(spec, plan->scan, lens.capsule, lens.axis_M, margin);
+  // The margin is the tool's: the tip's centre keeps it plus the tip's radius from the capsule.
+  lens.capsule_margin = task.margins[static_cast<int>(Tissue::kCapsule)];
+  const double tip_margin = lens.capsule_margin + plan->tool.shaft_radius;
+  lens.layers = PlanLensSweep(spec, plan->scan, lens.capsule, lens.axis_M, tip_margin);
   if (lens.layers.empty()) {
     return Fail(plan, ProcedureStatus::kNoTarget,
                 "no lens to sweep within the capsulorhexis above the capsule's margin");
   }
   lens.coverage =
-      MeasureSweepCoverage(spec, plan->scan, lens.capsule, lens.axis_M, margin, lens.layers);
+      MeasureSweepCoverage(spec, plan->scan, lens.capsule, lens.axis_M, tip_margin, lens.layers);
   std::vector<Eigen::Vector3d> targets;
   for (const SweepLayer& layer : lens.layers) {
     targets.insert(targets.end(), layer.waypoints.begin(), layer.waypoints.end());
   }
-  if (!DockAndCheckReach(plan, targets)) return;
-  Fail(plan, ProcedureStatus::kPlanFailed,
-       fmt::format("lens extraction's phases are not planned by this release; its sweep: {} "
-                   "layers, {} waypoints, {:.1f} % of the lens covered, {}",
-                   lens.layers.size(), lens.waypoints(), 100.0 * lens.coverage.fraction(),
-                   plan->reach.Summary()));
+  // Docked for the most of the lens; what lies beyond the arm's cone is reported, and refused
+  // only when none of it is within reach.
+  DockAndCheckReach(plan, targets);
+  if (plan->reach.reachable == 0) return;
+  plan->status = ProcedureStatus::kPlanFailed;
+  plan->message.clear();
+
+  // The wound toward the lens' front in the capsulorhexis' centre (through the pupil); inside
+  // it every obstacle but the lens counts.
+  const Eigen::Vector3d centre(lens.axis_M.x(), lens.axis_M.y(),
+                               lens.layers.front().depth - 0.5 * spec.layer_thickness);
+  if (!PlaceWound(plan, *plan->model, centre, "the lens")) return;
+  TissueSet obstacles = TissueSet::Obstacles();
+  obstacles.erase(Tissue::kLens);
+  plan->far_checker = std::make_unique<ToolCollisionChecker>(
+      *plan->model, plan->tool, IncisionPort{plan->p_M_incision, plan->port_radius, true},
+      obstacles);
+  const int dofs = kArmDofs + (plan->stage_dofs ? kStageDofs : 0);
+  Configuration seed = Configuration::Zero(dofs);
+  seed.head<kArmDofs>() = DockingJoints(plan->robot);
+  if (plan->stage_dofs) seed.tail<kStageDofs>() = plan->arm->stage_home();
+  const PlanningProblem sweep(*plan->arm, *plan->far_checker, plan->p_M_incision,
+                              task.planner.rcm_bound, seed, GoalSpec{}, plan->stage_dofs);
+  const std::optional<AspirationPort>& port = plan->tool.aspiration_port;
+
+  // The start: the tool through the wound toward the lens' centre, its port up.
+  const double entry = plan->port_radius + 0.3 * kMm;
+  const std::optional<Configuration> x0 = TipConfiguration(
+      sweep, plan->p_M_incision + entry * (centre - plan->p_M_incision).normalized(), seed, port);
+  if (!x0) {
+    return Fail(plan, ProcedureStatus::kNoIncision,
+                "the tool cannot stand in the wound toward the lens within its limits and margins");
+  }
+
+  // Every layer's runs: where the tool can take the tip along the layer's track, then the band
+  // its tracks leave beside the edge of what it can reach (from the layer on a lattice of a
+  // quarter track spacing).
+  Progress(options, "solving the sweep's configurations", 0.5);
+  LensExtractionSpec fine = spec;
+  fine.pattern = SweepPattern::kRaster;
+  fine.track_spacing = 0.25 * spec.track_spacing;
+  const std::vector<SweepLayer> fill =
+      PlanLensSweep(fine, plan->scan, lens.capsule, lens.axis_M, tip_margin);
+  std::vector<std::vector<SweepRun>> layer_runs;
+  Configuration warm = *x0;
+  lens.valid_waypoints = 0;
+  for (std::size_t l = 0; l < lens.layers.size(); ++l) {
+    SweepRunPoints points;
+    AddSweepRuns(sweep, lens.layers[l].waypoints, &warm, port, kPathSpacing, &points,
+                 &lens.valid_waypoints);
+    for (const SweepLayer& f : fill) {
+      if (std::abs(f.depth - lens.layers[l].depth) > 1e-9) continue;
+      AddFillRuns(sweep, f.waypoints, &warm, port, kPathSpacing, 0.5 * spec.track_spacing,
+                  0.3 * spec.track_spacing, &points);
+    }
+    layer_runs.push_back(std::move(points.runs));
+  }
+  MotionPlannerOptions mo;
+  mo.path.planner = task.planner.name;
+  mo.path.time_budget = task.planner.time_budget;
+  mo.path.seed = task.planner.seed;
+  // Insert: from the wound to the first run's start.
+  Progress(options, "planning the insertion", 0.6);
+  const Configuration* first = nullptr;
+  for (const auto& runs : layer_runs) {
+    if (!runs.empty()) {
+      first = &runs.front().front();
+      break;
+    }
+  }
+  ProcedurePhase insert;
+  insert.name = "insert";
+  insert.problem = sweep.WithStart(*x0);
+  insert.max_tip_speed = task.speeds.approach;
+  insert.aspiration = spec.aspiration_idle;
+  insert.plan = MoveTo(sweep, *x0, *first, "into_the_lens", task.speeds.approach, mo, kRate);
+  if (!AddPhase(plan, std::move(insert))) return;
+
+  // Each layer: to its first run, along every run, between them. A run the tool cannot move to
+  // is left out (the criteria count what the planned tip sweeps).
+  Configuration at = *first;
+  for (std::size_t l = 0; l < layer_runs.size(); ++l) {
+    if (layer_runs[l].empty()) continue;
+    Progress(options, fmt::format("planning layer {} of {}", l + 1, layer_runs.size()),
+             0.6 + 0.3 * static_cast<double>(l) / layer_runs.size());
+    ProcedurePhase phase;
+    phase.name = fmt::format("layer_{}", l + 1);
+    phase.problem = sweep.WithStart(at);
+    phase.max_tip_speed = task.speeds.work;
+    phase.aspiration = spec.aspiration_sweep;
+    phase.plan.status = PlanStatus::kSolved;
+    phase.plan.planner = "none";
+    for (const SweepRun& run : layer_runs[l]) {
+      if ((run.front() - at).cwiseAbs().maxCoeff() > 1e-12) {
+        MotionPlan move = MoveTo(sweep, at, run.front(), "to_run", task.speeds.work, mo, kRate);
+        if (!move.ok()) {
+          ++lens.runs_left_out;
+          continue;
+        }
+        Append(&phase.plan, std::move(move));
+      }
+      if (run.size() >= 2) {
+        MotionPlan along =
+            SegmentPlan(sweep.WithStart(run.front()), "sweep",
+                        SweepTrajectory(sweep, run, kPathSpacing, task.speeds.work, kRate), kRate);
+        if (!along.ok()) {
+          // The straight-in-configuration pieces kept the contract at their ends; between them
+          // the curve did not: the run is left out (the tool stays where it was moved to).
+          ++lens.runs_left_out;
+          at = run.front();
+          continue;
+        }
+        Append(&phase.plan, std::move(along));
+      }
+      at = run.back();
+    }
+    if (phase.plan.segments.empty()) continue;
+    Finish(&phase);
+    plan->phases.push_back(std::move(phase));
+  }
+
+  // Retract: back to where the insertion began.
+  Progress(options, "planning the retraction", 0.9);
+  ProcedurePhase retract;
+  retract.name = "retract";
+  retract.problem = sweep.WithStart(at);
+  retract.max_tip_speed = task.speeds.retract;
+  retract.aspiration = spec.aspiration_idle;
+  retract.plan = MoveTo(sweep, at, *x0, "to_the_wound", task.speeds.retract, mo, kRate);
+  if (!AddPhase(plan, std::move(retract))) return;
+
+  // The criteria over the sweep's samples (every layer's), the tip every 10 µm or closer.
+  Progress(options, "measuring the sweep", 0.95);
+  std::vector<Eigen::Vector3d> tips;
+  lens.capsule_clearance = kInf;
+  for (const ProcedurePhase& phase : plan->phases) {
+    if (phase.name.rfind("layer_", 0) != 0) continue;
+    for (const MotionSegment& segment : phase.plan.segments) {
+      const int stride = std::max(1, static_cast<int>(10e-6 / task.speeds.work * kRate));
+      for (int k = 0; k < segment.samples.size(); k += stride) {
+        const Eigen::Vector3d tip = sweep.ToolPose(segment.samples.q.col(k)).translation();
+        tips.push_back(tip);
+        lens.capsule_clearance =
+            std::min(lens.capsule_clearance, lens.capsule.Clearance(tip) - plan->tool.shaft_radius);
+      }
+    }
+  }
+  // The lens the tool can reach: a lattice of 0.25 mm over the sweep's region, each node taken
+  // as the sweep's waypoints are; a lens sample counts when its nearest node can be.
+  constexpr double kReachSpacing = 0.25 * kMm;
+  const double R = spec.capsulorhexis_radius;
+  const double front = lens.layers.front().depth - 0.5 * spec.layer_thickness;
+  const double back = lens.layers.back().depth + 0.5 * spec.layer_thickness;
+  const Eigen::Vector3d origin(lens.axis_M.x() - R, lens.axis_M.y() - R, front);
+  const int nxy = static_cast<int>(std::floor(2 * R / kReachSpacing)) + 1;
+  const int nz = static_cast<int>(std::floor((back - front) / kReachSpacing)) + 1;
+  std::vector<std::int8_t> reachable(static_cast<std::size_t>(nxy) * nxy * nz, -1);
+  Configuration node_seed = *first;
+  const auto counted = [&](const Eigen::Vector3d& q) {
+    const Eigen::Vector3d g = (q - origin) / kReachSpacing;
+    const int i = std::clamp(static_cast<int>(std::lround(g.x())), 0, nxy - 1);
+    const int jj = std::clamp(static_cast<int>(std::lround(g.y())), 0, nxy - 1);
+    const int k = std::clamp(static_cast<int>(std::lround(g.z())), 0, nz - 1);
+    std::int8_t& r = reachable[(static_cast<std::size_t>(k) * nxy + jj) * nxy + i];
+    if (r < 0) {
+      const std::optional<Configuration> x = TipConfiguration(
+          sweep, origin + kReachSpacing * Eigen::Vector3d(i, jj, k), node_seed, port);
+      r = x ? 1 : 0;
+      if (x) node_seed = *x;
+    }
+    return r == 1;
+  };
+  lens.swept = MeasureSweepCoverage(spec, plan->scan, lens.capsule, lens.axis_M, tip_margin, tips,
+                                    0.1 * kMm, counted);
+  const std::vector<Eigen::Vector3d> none;
+  lens.region_samples =
+      MeasureSweepCoverage(spec, plan->scan, lens.capsule, lens.axis_M, tip_margin, none, 0.1 * kMm)
+          .samples;
+  if (!lens.Met()) {
+    return Fail(
+        plan, ProcedureStatus::kCriteriaNotMet,
+        fmt::format("the planned sweep covers {:.1f} % of the lens the tool can reach (95 % "
+                    "asked), its least clearance to the posterior capsule {:.3f} mm "
+                    "({:.3f} mm asked)",
+                    100.0 * lens.swept.fraction(), lens.capsule_clearance * 1e3,
+                    lens.capsule_margin * 1e3));
+  }
+  plan->status = ProcedureStatus::kPlanned;
+  plan->message.clear();
 }
 
 // The segments of the phases that planned, in order: what Samples() joins and D5() follows.
@@ -684,7 +1052,7 @@ std::unique_ptr<ProcedurePlan> PlanProcedure(const TaskSpec& task, const DryRunO
   if (task.procedure == Procedure::kSubretinalInjection) {
     PlanSubretinal(plan.get(), options);
   } else {
-    PlanLensGeometry(plan.get(), options);
+    PlanLens(plan.get(), options);
   }
   plan->timing.plan = Seconds(t_plan);
   plan->timing.total = Seconds(t0);
@@ -736,6 +1104,7 @@ nlohmann::ordered_json ProcedureReport(const ProcedurePlan& plan,
                         {"waypoints", static_cast<int>(layer.waypoints.size())}});
     }
     j["lens"] = {{"capsulorhexis_centre_M_mm", {l.axis_M.x() * 1e3, l.axis_M.y() * 1e3}},
+                 {"capsule_margin_mm", l.capsule_margin * 1e3},
                  {"capsule",
                   {{"ok", l.capsule.ok},
                    {"centre_M_mm", Mm(l.capsule.centre_M)},
@@ -745,7 +1114,10 @@ nlohmann::ordered_json ProcedureReport(const ProcedurePlan& plan,
                    {"samples", l.capsule.samples}}},
                  {"layers", layers},
                  {"waypoints", l.waypoints()},
-                 {"coverage", l.coverage.fraction()}};
+                 {"coverage", l.coverage.fraction()},
+                 {"valid_waypoints", l.valid_waypoints},
+                 {"runs_left_out", l.runs_left_out},
+                 {"reachable_fraction", l.reachable_fraction()}};
   }
   if (plan.subretinal_criteria) {
     const SubretinalCriteria& c = *plan.subretinal_criteria;
@@ -757,6 +1129,14 @@ nlohmann::ordered_json ProcedureReport(const ProcedurePlan& plan,
                      {"end_face_rpe_clearance_um", plan.rpe_clearance * 1e6},
                      {"final_over_bridged_rpe", plan.final_over_bridged_rpe},
                      {"met", c.Met() && plan.rpe_clearance > 0.0}};
+  } else if (plan.lens && plan.lens->swept.samples > 0) {
+    const ProcedurePlan::LensGeometry& l = *plan.lens;
+    j["criteria"] = {{"swept_fraction_of_reachable", l.swept.fraction()},
+                     {"swept_fraction_asked", 0.95},
+                     {"reachable_fraction", l.reachable_fraction()},
+                     {"capsule_clearance_mm", l.capsule_clearance * 1e3},
+                     {"capsule_margin_mm", l.capsule_margin * 1e3},
+                     {"met", l.Met()}};
   } else {
     j["criteria"] = nullptr;
   }
@@ -812,7 +1192,7 @@ std::vector<std::filesystem::path> WriteProcedureFiles(const ProcedurePlan& plan
     pictures.rows_through_M.push_back(plan.subretinal->p_M_final);
   }
   if (plan.lens && pictures.overlay.path_M.empty()) {
-    // The sweep's waypoints, layer after layer (its phases are not planned yet).
+    // The sweep's waypoints, layer after layer (when no phase was planned).
     for (const SweepLayer& layer : plan.lens->layers) {
       pictures.overlay.path_M.insert(pictures.overlay.path_M.end(), layer.waypoints.begin(),
                                      layer.waypoints.end());

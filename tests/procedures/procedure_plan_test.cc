@@ -226,12 +226,19 @@ TEST(Subretinal, PlansWithACalibratedArmAndTheStage) {
   EXPECT_TRUE(plan->subretinal_criteria->Met());
 }
 
-// Lens extraction as far as the dry run takes it: on a deep synthetic anterior scan (13.5 mm,
-// so that the lens' back is seen) the posterior capsule is fitted — the phantom's true lens
-// back lies on the fitted sphere within 10 µm RMS — the sweep covers ≥ 95 % of the lens, and
-// the reach of every waypoint from the limbal incision is checked before any planning: the
-// IRISS cone does not reach the deep lens far from the incision, and the dry run says so.
-TEST(LensExtraction, FitsTheCapsuleLaysOutTheSweepAndChecksItsReach) {
+// Lens extraction on a deep synthetic anterior scan (13.5 mm, so that the lens' back is seen),
+// from a clear-corneal incision 1.5 mm inside the limbus:
+// - the posterior capsule is fitted: the phantom's true lens back lies on the fitted sphere
+//   within 10 µm RMS;
+// - the layout covers ≥ 95 % of the lens inside the capsulorhexis;
+// - every phase (insert, each layer, retract) is planned and valid at 1 kHz, the layers with the
+//   sweep's aspiration and the others idle;
+// - the criteria: the planned tip sweeps ≥ 95 % of the lens the tool can reach, and keeps the
+//   margin from the fitted capsule; against the phantom's true lens back, every sampled tip lies
+//   at least the margin and the tip's radius above it (less the fit's 10 µm).
+// The I/A tool's sleeve over the iris leaves only part of a deep lens within reach from the
+// limbus: the report says how much.
+TEST(LensExtraction, PlansEveryPhaseAndSweepsTheLensTheToolCanReach) {
   PhantomOptions po;
   po.kind = EyeKind::kAnterior;
   po.seed = 3;
@@ -247,12 +254,14 @@ robot: {}
 arm: left
 calibration: nominal
 tool: {}
-incision: {{site: limbus, azimuth: 180 deg, from_limbus: 0.5 mm}}
+incision: {{site: limbus, azimuth: 180 deg, from_limbus: 1.5 mm}}
+margins: {{capsule: 0.2 mm, iris: 0.2 mm, cornea: 0.2 mm}}
+speeds: {{approach: 1 mm/s, work: 0.5 mm/s, retract: 1 mm/s}}
 lens_extraction:
   capsulorhexis_radius: 2.5 mm
   pattern: spiral
-  layer_thickness: 0.25 mm
-  track_spacing: 0.3 mm
+  layer_thickness: 0.5 mm
+  track_spacing: 1 mm
   aspiration: {{idle: 0 mL/min, sweep: 25 mL/min}}
 )",
                                        (dir / "eye").string(), test::Iriss2RobotFile().string(),
@@ -281,12 +290,44 @@ lens_extraction:
   ASSERT_GT(n, 100);
   EXPECT_LT(std::sqrt(sum2 / n), 10 * kUm);
   EXPECT_GE(lens.coverage.fraction(), 0.95);
-  EXPECT_GT(lens.layers.size(), 10u);
+  EXPECT_GT(lens.layers.size(), 5u);
   EXPECT_EQ(plan->reach.targets, lens.waypoints());
-  EXPECT_EQ(plan->status, ProcedureStatus::kUnreachable) << plan->message;
-  EXPECT_TRUE(std::regex_search(
-      plan->message, std::regex(R"(of [0-9]+ targets out of reach; the worst [0-9.]+ mm beyond)")))
-      << plan->message;
+
+  ASSERT_EQ(plan->status, ProcedureStatus::kPlanned) << plan->message;
+  ASSERT_GE(plan->phases.size(), 3u);
+  EXPECT_EQ(plan->phases.front().name, "insert");
+  EXPECT_EQ(plan->phases.back().name, "retract");
+  const double port_up_rate = 25.0 / 6e7;  // 25 mL/min in m³/s
+  for (const ProcedurePhase& phase : plan->phases) {
+    ASSERT_TRUE(phase.plan.ok()) << phase.name << ": " << phase.plan.message;
+    for (const MotionSegment& s : phase.plan.segments) {
+      EXPECT_TRUE(s.validation.valid) << phase.name << "/" << s.name;
+    }
+    EXPECT_LE(phase.tip_speed, phase.max_tip_speed * (1 + 1e-3)) << phase.name;
+    const bool layer = phase.name.rfind("layer_", 0) == 0;
+    EXPECT_NEAR(phase.aspiration, layer ? port_up_rate : 0.0, 1e-15) << phase.name;
+  }
+  EXPECT_GE(lens.swept.fraction(), 0.95);
+  EXPECT_GT(lens.reachable_fraction(), 0.0);
+  EXPECT_LT(lens.reachable_fraction(), 1.0);
+  EXPECT_GE(lens.capsule_clearance, lens.capsule_margin);
+  // Every sampled tip of the layers above the phantom's true lens back by the margin and the
+  // tip's radius (a vertical distance, never less than the true one), less the fit's 10 µm.
+  int checked = 0;
+  const PlanningProblem& problem = *plan->FirstProblem();
+  for (const ProcedurePhase& phase : plan->phases) {
+    if (phase.name.rfind("layer_", 0) != 0) continue;
+    for (const MotionSegment& s : phase.plan.segments) {
+      for (int k = 0; k < s.samples.size(); k += 50) {
+        const Eigen::Vector3d tip = problem.ToolPose(s.samples.q.col(k)).translation();
+        const double back = TrueDepth(phantom, "lens_posterior", tip.x(), tip.y());
+        if (!std::isfinite(back)) continue;
+        EXPECT_GE(back - tip.z(), lens.capsule_margin + plan->tool.shaft_radius - 10 * kUm);
+        ++checked;
+      }
+    }
+  }
+  EXPECT_GT(checked, 100);
 }
 
 }  // namespace

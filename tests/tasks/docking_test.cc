@@ -1,5 +1,6 @@
 #include "tasks/docking.h"
 
+#include <numbers>
 #include <random>
 #include <regex>
 
@@ -77,6 +78,49 @@ TEST(Docking, ReachIsTheJointLimitedWorkspace) {
       b.Summary(),
       std::regex(R"(^60 of 60 targets out of reach; the worst 1 mm beyond the tip's reach at \[)")))
       << b.Summary();
+}
+
+// A region as wide as the mechanism's whole cone (tips of random joints, 2° inside θ1's and θ2's
+// limits, of an arm docked at a known pose, so every one is reachable from there): the centred
+// docking reaches part of it; the searched one finds an orientation that reaches nearly all.
+TEST(Docking, ARegionWiderThanTheCentredConeIsReachedBySearchingTheOrientation) {
+  const RobotDescription robot = Robot();
+  const Eigen::Vector3d incision(-5 * kMm, 0.0, 2 * kMm);
+  // Joint 1's axis tilted 40° from +z_M (its drive above the eye), turned 25° about it.
+  const Eigen::Matrix3d R_true =
+      (Eigen::AngleAxisd(0.7, Eigen::Vector3d::UnitY()) *
+       Eigen::AngleAxisd(25.0 * std::numbers::pi / 180.0, Eigen::Vector3d::UnitZ()))
+          .toRotationMatrix();
+  const CalibratedArm truth(robot,
+                            Calibration::Nominal(robot, "left", RigidTransform(R_true, incision)));
+  std::mt19937 rng(11);
+  const JointVector lo = robot.lower_limits(), hi = robot.upper_limits();
+  const double room = 2.0 * std::numbers::pi / 180.0;
+  std::vector<Eigen::Vector3d> region;
+  for (int k = 0; k < 400; ++k) {
+    JointVector q = JointVector::Zero();
+    for (int j = 0; j < 2; ++j) {
+      q(j) = std::uniform_real_distribution<double>(lo(j) + room, hi(j) - room)(rng);
+    }
+    q(2) = std::uniform_real_distribution<double>(5 * kMm, 10 * kMm)(rng);
+    region.push_back(truth.ToolPoseInM(q, truth.stage_home()).translation());
+  }
+  ASSERT_TRUE(CheckReach(truth, region).all());
+  const RigidTransform X_MB = DockingPose(robot, "left", incision, region);
+  EXPECT_NEAR((X_MB.translation() - incision).norm(), 0.0, 1e-15);
+  EXPECT_GE(X_MB.rotation().col(2).z(), 0.0);  // joint 1's drive not below the incision
+  const ReachReport searched =
+      CheckReach(CalibratedArm(robot, Calibration::Nominal(robot, "left", X_MB)), region);
+  EXPECT_GE(searched.fraction(), 0.95) << searched.Summary();
+  // The centred docking alone (what two nearby targets get) reaches less of it.
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& t : region) mean += (t - incision).normalized();
+  const std::vector<Eigen::Vector3d> aim = {incision + 8 * kMm * mean.normalized()};
+  const ReachReport centred = CheckReach(
+      CalibratedArm(robot,
+                    Calibration::Nominal(robot, "left", DockingPose(robot, "left", incision, aim))),
+      region);
+  EXPECT_LT(centred.reachable, searched.reachable) << centred.Summary();
 }
 
 }  // namespace

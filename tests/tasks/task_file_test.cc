@@ -92,8 +92,8 @@ TEST(TaskFile, ReadsTheShippedLensExtraction) {
   const LensExtractionSpec& l = *t.lens_extraction;
   EXPECT_DOUBLE_EQ(l.capsulorhexis_radius, 2.5 * kMm);
   EXPECT_EQ(l.pattern, SweepPattern::kSpiral);
-  EXPECT_DOUBLE_EQ(l.layer_thickness, 0.25 * kMm);
-  EXPECT_DOUBLE_EQ(l.track_spacing, 0.3 * kMm);
+  EXPECT_DOUBLE_EQ(l.layer_thickness, 0.5 * kMm);
+  EXPECT_DOUBLE_EQ(l.track_spacing, 1 * kMm);
   EXPECT_DOUBLE_EQ(l.aspiration_idle, 0.0);
   EXPECT_DOUBLE_EQ(l.aspiration_sweep, 25e-6 / 60.0);  // 25 mL/min in m³/s
 }
