@@ -495,7 +495,7 @@ Eigen::Vector2d LensApex(const GeometricScan& scan) {
 }
 
 // How far inside every margin the sweep's configurations keep the tool [m].
-constexpr double kSweepRoom = 20e-6;
+constexpr double kSweepRoom = 50e-6;
 
 // The configuration that puts the tip at p (the calibrated arm's IK, warm-started from `seed`;
 // the stage held at the seed's), with the aspiration port turned as nearly as it can toward −z_M,
@@ -564,12 +564,14 @@ void AddSweepRuns(const PlanningProblem& problem, std::span<const Eigen::Vector3
 
 // The part of a layer the tool can reach that its runs leave unswept (the band beside the edge
 // of what it can reach, between the last track it takes and that edge): the points of `fill`
-// (the layer on a finer lattice) the tool can take farther than `reach` from every run's tip,
-// chained nearest-first from `from` into tracks of neighbours at most `link` apart, and swept as
-// further runs.
+// (points of the layer the tool can take, on a finer lattice) farther than `reach` from every
+// run's tip.
+// They are covered greedily, nearest first from where the sweep stands: each point taken covers
+// the open points within `reach` of it. The points taken, in that order, are swept as one more
+// track (its runs end where the tool cannot take the tip between two of them).
 void AddFillRuns(const PlanningProblem& problem, std::span<const Eigen::Vector3d> fill,
                  Configuration* seed, const std::optional<AspirationPort>& port, double spacing,
-                 double reach, double link, SweepRunPoints* out) {
+                 double reach, SweepRunPoints* out) {
   std::vector<Eigen::Vector3d> open;
   for (const Eigen::Vector3d& p : fill) {
     bool near = false;
@@ -579,28 +581,19 @@ void AddFillRuns(const PlanningProblem& problem, std::span<const Eigen::Vector3d
         break;
       }
     }
-    if (!near && TipConfiguration(problem, p, *seed, port)) open.push_back(p);
+    if (!near) open.push_back(p);
   }
+  std::vector<Eigen::Vector3d> track;
   Eigen::Vector3d at = problem.ToolPose(*seed).translation();
   while (!open.empty()) {
-    std::vector<Eigen::Vector3d> chain;
-    const auto nearest = [&](const Eigen::Vector3d& from) {
-      std::size_t best = 0;
-      for (std::size_t i = 1; i < open.size(); ++i) {
-        if ((open[i] - from).squaredNorm() < (open[best] - from).squaredNorm()) best = i;
-      }
-      return best;
-    };
-    for (std::size_t i = nearest(at);;) {
-      chain.push_back(open[i]);
-      open.erase(open.begin() + static_cast<std::ptrdiff_t>(i));
-      if (open.empty()) break;
-      i = nearest(chain.back());
-      if ((open[i] - chain.back()).norm() > link) break;
-    }
-    AddSweepRuns(problem, chain, seed, port, spacing, out, nullptr);
-    at = chain.back();
+    const auto next = std::min_element(open.begin(), open.end(), [&](const auto& a, const auto& b) {
+      return (a - at).squaredNorm() < (b - at).squaredNorm();
+    });
+    at = *next;
+    track.push_back(at);
+    std::erase_if(open, [&](const Eigen::Vector3d& p) { return (p - at).norm() <= reach; });
   }
+  AddSweepRuns(problem, track, seed, port, spacing, out, nullptr);
 }
 
 // A run swept at `speed`: its configurations as the control points of the uniform cubic
@@ -710,36 +703,69 @@ void PlanLens(ProcedurePlan* plan, const DryRunOptions& options) {
                               task.planner.rcm_bound, seed, GoalSpec{}, plan->stage_dofs);
   const std::optional<AspirationPort>& port = plan->tool.aspiration_port;
 
-  // The start: the tool through the wound toward the lens' centre, its port up.
-  const double entry = plan->port_radius + 0.3 * kMm;
-  const std::optional<Configuration> x0 = TipConfiguration(
-      sweep, plan->p_M_incision + entry * (centre - plan->p_M_incision).normalized(), seed, port);
-  if (!x0) {
-    return Fail(plan, ProcedureStatus::kNoIncision,
-                "the tool cannot stand in the wound toward the lens within its limits and margins");
-  }
-
   // Every layer's runs: where the tool can take the tip along the layer's track, then the band
-  // its tracks leave beside the edge of what it can reach (from the layer on a lattice of a
-  // quarter track spacing).
+  // its tracks leave beside the edge of what it can reach (on a lattice of a quarter track
+  // spacing, in two planes a quarter layer above and below the layer: the reach of what the tool
+  // can take changes with depth).
   Progress(options, "solving the sweep's configurations", 0.5);
-  LensExtractionSpec fine = spec;
-  fine.pattern = SweepPattern::kRaster;
-  fine.track_spacing = 0.25 * spec.track_spacing;
-  const std::vector<SweepLayer> fill =
-      PlanLensSweep(fine, plan->scan, lens.capsule, lens.axis_M, tip_margin);
+  // The lens the tool can reach: a lattice of 0.25 mm over the sweep's region, each node solved
+  // as a waypoint is (when first asked). A node counts when it can be taken, keeps the capsule's
+  // margin and lies within a node of the capsulorhexis (the nearest node of a lens sample at the
+  // region's edge may lie just outside it, above the lens' front, say); a lens sample counts
+  // when its nearest node does. The fill of each layer: the nodes within half a layer of it that
+  // count.
+  constexpr double kReachSpacing = 0.25 * kMm;
+  const double R = spec.capsulorhexis_radius;
+  const double front = lens.layers.front().depth - 0.5 * spec.layer_thickness;
+  const double back = lens.layers.back().depth + 0.5 * spec.layer_thickness;
+  const Eigen::Vector3d origin(lens.axis_M.x() - R, lens.axis_M.y() - R, front);
+  const int nxy = static_cast<int>(std::floor(2 * R / kReachSpacing)) + 1;
+  const int nz = static_cast<int>(std::floor((back - front) / kReachSpacing)) + 1;
+  std::vector<std::int8_t> reachable(static_cast<std::size_t>(nxy) * nxy * nz, -1);
+  Configuration node_seed = seed;
+  const auto node = [&](int i, int j, int k) {
+    return Eigen::Vector3d(origin + kReachSpacing * Eigen::Vector3d(i, j, k));
+  };
+  const auto can_take = [&](int i, int j, int k) {
+    std::int8_t& r = reachable[(static_cast<std::size_t>(k) * nxy + j) * nxy + i];
+    if (r < 0) {
+      const std::optional<Configuration> x =
+          TipConfiguration(sweep, node(i, j, k), node_seed, port);
+      r = x ? 1 : 0;
+      if (x) node_seed = *x;
+    }
+    return r == 1;
+  };
+  const auto counts = [&](int i, int j, int k) {
+    const Eigen::Vector3d p = node(i, j, k);
+    return (p.head<2>() - lens.axis_M).norm() <= R + kReachSpacing &&
+           lens.capsule.Clearance(p) >= tip_margin && can_take(i, j, k);
+  };
+  // A tip within `cover` of a node sweeps every lens sample whose nearest node it is: the
+  // coverage's reach less the node cell's half diagonal, and 20 µm for the curve's smoothing.
+  const double cover = std::hypot(0.5 * spec.track_spacing, 0.5 * spec.layer_thickness) -
+                       0.5 * std::sqrt(3.0) * kReachSpacing - 20e-6;
   std::vector<std::vector<SweepRun>> layer_runs;
-  Configuration warm = *x0;
+  Configuration warm = seed;
   lens.valid_waypoints = 0;
   for (std::size_t l = 0; l < lens.layers.size(); ++l) {
     SweepRunPoints points;
     AddSweepRuns(sweep, lens.layers[l].waypoints, &warm, port, kPathSpacing, &points,
                  &lens.valid_waypoints);
-    for (const SweepLayer& f : fill) {
-      if (std::abs(f.depth - lens.layers[l].depth) > 1e-9) continue;
-      AddFillRuns(sweep, f.waypoints, &warm, port, kPathSpacing, 0.5 * spec.track_spacing,
-                  0.3 * spec.track_spacing, &points);
+    std::vector<Eigen::Vector3d> fill;
+    for (int k = 0; k < nz; ++k) {
+      const double dz = node(0, 0, k).z() - lens.layers[l].depth;
+      if (dz < -0.5 * spec.layer_thickness || dz >= 0.5 * spec.layer_thickness) continue;
+      for (int j = 0; j < nxy; ++j) {
+        for (int i = 0; i < nxy; ++i) {
+          const Eigen::Vector3d p = node(i, j, k);
+          if (counts(i, j, k)) {
+            fill.push_back(p);
+          }
+        }
+      }
     }
+    AddFillRuns(sweep, fill, &warm, port, kPathSpacing, cover, &points);
     layer_runs.push_back(std::move(points.runs));
   }
   MotionPlannerOptions mo;
@@ -754,6 +780,24 @@ void PlanLens(ProcedurePlan* plan, const DryRunOptions& options) {
       first = &runs.front().front();
       break;
     }
+  }
+  if (first == nullptr) {
+    return Fail(plan, ProcedureStatus::kUnreachable,
+                "docked at the incision, the tool can take no point of the sweep within the arm's "
+                "limits and the margins (" +
+                    plan->reach.Summary() + ")");
+  }
+  // The start: the tool through the wound on the line to the sweep's first point (the same
+  // direction, so the same joints but the insertion), its port up.
+  const Eigen::Vector3d p_first = sweep.ToolPose(*first).translation();
+  const double entry = plan->port_radius + 0.3 * kMm;
+  const std::optional<Configuration> x0 = TipConfiguration(
+      sweep, plan->p_M_incision + entry * (p_first - plan->p_M_incision).normalized(), *first,
+      port);
+  if (!x0) {
+    return Fail(plan, ProcedureStatus::kNoIncision,
+                "the tool cannot stand in the wound toward the sweep's first point within its "
+                "limits and margins");
   }
   ProcedurePhase insert;
   insert.name = "insert";
@@ -786,10 +830,15 @@ void PlanLens(ProcedurePlan* plan, const DryRunOptions& options) {
         }
         Append(&phase.plan, std::move(move));
       }
-      if (run.size() >= 2) {
+      {
+        // A run of one point is a dwell there, as long as the sweep takes over a point's spacing.
         MotionPlan along =
-            SegmentPlan(sweep.WithStart(run.front()), "sweep",
-                        SweepTrajectory(sweep, run, kPathSpacing, task.speeds.work, kRate), kRate);
+            run.size() >= 2
+                ? SegmentPlan(sweep.WithStart(run.front()), "sweep",
+                              SweepTrajectory(sweep, run, kPathSpacing, task.speeds.work, kRate),
+                              kRate)
+                : SegmentPlan(sweep.WithStart(run.front()), "dwell",
+                              Hold(run.front(), kPathSpacing / task.speeds.work), kRate);
         if (!along.ok()) {
           // The straight-in-configuration pieces kept the contract at their ends; between them
           // the curve did not: the run is left out (the tool stays where it was moved to).
@@ -832,30 +881,11 @@ void PlanLens(ProcedurePlan* plan, const DryRunOptions& options) {
       }
     }
   }
-  // The lens the tool can reach: a lattice of 0.25 mm over the sweep's region, each node taken
-  // as the sweep's waypoints are; a lens sample counts when its nearest node can be.
-  constexpr double kReachSpacing = 0.25 * kMm;
-  const double R = spec.capsulorhexis_radius;
-  const double front = lens.layers.front().depth - 0.5 * spec.layer_thickness;
-  const double back = lens.layers.back().depth + 0.5 * spec.layer_thickness;
-  const Eigen::Vector3d origin(lens.axis_M.x() - R, lens.axis_M.y() - R, front);
-  const int nxy = static_cast<int>(std::floor(2 * R / kReachSpacing)) + 1;
-  const int nz = static_cast<int>(std::floor((back - front) / kReachSpacing)) + 1;
-  std::vector<std::int8_t> reachable(static_cast<std::size_t>(nxy) * nxy * nz, -1);
-  Configuration node_seed = *first;
   const auto counted = [&](const Eigen::Vector3d& q) {
     const Eigen::Vector3d g = (q - origin) / kReachSpacing;
-    const int i = std::clamp(static_cast<int>(std::lround(g.x())), 0, nxy - 1);
-    const int jj = std::clamp(static_cast<int>(std::lround(g.y())), 0, nxy - 1);
-    const int k = std::clamp(static_cast<int>(std::lround(g.z())), 0, nz - 1);
-    std::int8_t& r = reachable[(static_cast<std::size_t>(k) * nxy + jj) * nxy + i];
-    if (r < 0) {
-      const std::optional<Configuration> x = TipConfiguration(
-          sweep, origin + kReachSpacing * Eigen::Vector3d(i, jj, k), node_seed, port);
-      r = x ? 1 : 0;
-      if (x) node_seed = *x;
-    }
-    return r == 1;
+    return counts(std::clamp(static_cast<int>(std::lround(g.x())), 0, nxy - 1),
+                  std::clamp(static_cast<int>(std::lround(g.y())), 0, nxy - 1),
+                  std::clamp(static_cast<int>(std::lround(g.z())), 0, nz - 1));
   };
   lens.swept = MeasureSweepCoverage(spec, plan->scan, lens.capsule, lens.axis_M, tip_margin, tips,
                                     0.1 * kMm, counted);

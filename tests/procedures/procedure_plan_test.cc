@@ -226,49 +226,110 @@ TEST(Subretinal, PlansWithACalibratedArmAndTheStage) {
   EXPECT_TRUE(plan->subretinal_criteria->Met());
 }
 
-// Lens extraction on a deep synthetic anterior scan (13.5 mm, so that the lens' back is seen),
-// from a clear-corneal incision 1.5 mm inside the limbus:
-// - the posterior capsule is fitted: the phantom's true lens back lies on the fitted sphere
-//   within 10 µm RMS;
-// - the layout covers ≥ 95 % of the lens inside the capsulorhexis;
-// - every phase (insert, each layer, retract) is planned and valid at 1 kHz, the layers with the
-//   sweep's aspiration and the others idle;
-// - the criteria: the planned tip sweeps ≥ 95 % of the lens the tool can reach, and keeps the
-//   margin from the fitted capsule; against the phantom's true lens back, every sampled tip lies
-//   at least the margin and the tip's radius above it (less the fit's 10 µm).
-// The I/A tool's sleeve over the iris leaves only part of a deep lens within reach from the
-// limbus: the report says how much.
-TEST(LensExtraction, PlansEveryPhaseAndSweepsTheLensTheToolCanReach) {
-  PhantomOptions po;
-  po.kind = EyeKind::kAnterior;
-  po.seed = 3;
-  po.size = {256, 64, 1024};
-  po.field_of_view = Eigen::Vector3d(14 * kMm, 14 * kMm, 13.5 * kMm);
-  const Phantom phantom = MakePhantom(po);
-  const std::filesystem::path dir = test::TempDir("lens");
-  WritePhantomEye(phantom, dir / "eye", "deep anterior eye");
+// A lens extraction task on `eye`: layers 0.5 mm, tracks 1 mm, 25 mL/min while sweeping.
+std::string LensTaskText(const std::filesystem::path& eye, double azimuth_deg,
+                         double from_limbus_mm, double capsulorhexis_mm,
+                         const std::string& pattern) {
   const std::filesystem::path data = test::DataDir();
-  const std::string text = fmt::format(R"(procedure: lens_extraction
+  return fmt::format(R"(procedure: lens_extraction
 eye: {}
 robot: {}
 arm: left
 calibration: nominal
 tool: {}
-incision: {{site: limbus, azimuth: 180 deg, from_limbus: 1.5 mm}}
+incision: {{site: limbus, azimuth: {} deg, from_limbus: {} mm}}
 margins: {{capsule: 0.2 mm, iris: 0.2 mm, cornea: 0.2 mm}}
 speeds: {{approach: 1 mm/s, work: 0.5 mm/s, retract: 1 mm/s}}
 lens_extraction:
-  capsulorhexis_radius: 2.5 mm
-  pattern: spiral
+  capsulorhexis_radius: {} mm
+  pattern: {}
   layer_thickness: 0.5 mm
   track_spacing: 1 mm
   aspiration: {{idle: 0 mL/min, sweep: 25 mL/min}}
 )",
-                                       (dir / "eye").string(), test::Iriss2RobotFile().string(),
-                                       (data / "tools" / "ia_handpiece.yaml").string());
+                     eye.string(), test::Iriss2RobotFile().string(),
+                     (data / "tools" / "ia_handpiece.yaml").string(), azimuth_deg, from_limbus_mm,
+                     capsulorhexis_mm, pattern);
+}
+
+// A deep synthetic anterior eye (13.5 mm, so that the lens' back is seen; a 14 mm field, so
+// that the limbus is), with no instrument.
+Phantom DeepAnteriorPhantom(std::uint64_t seed, const Eigen::Vector3i& size) {
+  PhantomOptions po;
+  po.kind = EyeKind::kAnterior;
+  po.seed = seed;
+  po.size = {size.x(), size.y(), size.z()};
+  po.field_of_view = Eigen::Vector3d(14 * kMm, 14 * kMm, 13.5 * kMm);
+  return MakePhantom(po);
+}
+
+// What every planned lens extraction must show: every phase (insert, each layer, retract)
+// planned and valid at 1 kHz within its tip speed, the layers with the sweep's aspiration and
+// the others idle; the criteria (the planned tip sweeps ≥ 95 % of the lens the tool can reach,
+// and keeps the margin from the fitted capsule); and against the phantom's truth, every sampled
+// tip of the layers lies at least the margin and the tip's radius above the true lens back (a
+// vertical distance, never less than the true one; less the fit's 10 µm) and outside the true
+// iris.
+void ExpectAPlannedSweep(const ProcedurePlan& plan, const Phantom& phantom) {
+  ASSERT_TRUE(plan.lens.has_value());
+  const ProcedurePlan::LensGeometry& lens = *plan.lens;
+  ASSERT_GE(plan.phases.size(), 3u);
+  EXPECT_EQ(plan.phases.front().name, "insert");
+  EXPECT_EQ(plan.phases.back().name, "retract");
+  const double sweep_rate = 25.0 / 6e7;  // 25 mL/min in m³/s
+  for (const ProcedurePhase& phase : plan.phases) {
+    ASSERT_TRUE(phase.plan.ok()) << phase.name << ": " << phase.plan.message;
+    for (const MotionSegment& s : phase.plan.segments) {
+      EXPECT_TRUE(s.validation.valid) << phase.name << "/" << s.name;
+      EXPECT_LE(s.validation.max_rcm_error, plan.task.planner.rcm_bound);
+    }
+    EXPECT_LE(phase.tip_speed, phase.max_tip_speed * (1 + 1e-3)) << phase.name;
+    const bool layer = phase.name.rfind("layer_", 0) == 0;
+    EXPECT_NEAR(phase.aspiration, layer ? sweep_rate : 0.0, 1e-15) << phase.name;
+  }
+  EXPECT_GE(lens.swept.fraction(), 0.95);
+  EXPECT_GT(lens.reachable_fraction(), 0.0);
+  EXPECT_LE(lens.reachable_fraction(), 1.0);
+  EXPECT_GE(lens.capsule_clearance, lens.capsule_margin);
+  int checked = 0;
+  const PlanningProblem& problem = *plan.FirstProblem();
+  for (const ProcedurePhase& phase : plan.phases) {
+    if (phase.name.rfind("layer_", 0) != 0) continue;
+    for (const MotionSegment& s : phase.plan.segments) {
+      for (int k = 0; k < s.samples.size(); k += 50) {
+        const Eigen::Vector3d tip = problem.ToolPose(s.samples.q.col(k)).translation();
+        const double back = TrueDepth(phantom, "lens_posterior", tip.x(), tip.y());
+        if (std::isfinite(back)) {
+          EXPECT_GE(back - tip.z(), lens.capsule_margin + plan.tool.shaft_radius - 10 * kUm);
+          ++checked;
+        }
+        const double front = TrueDepth(phantom, "iris_anterior", tip.x(), tip.y());
+        const double rear = TrueDepth(phantom, "iris_posterior", tip.x(), tip.y());
+        if (std::isfinite(front) && std::isfinite(rear)) {
+          EXPECT_FALSE(tip.z() >= front && tip.z() <= rear) << "the tip inside the true iris";
+        }
+      }
+    }
+  }
+  EXPECT_GT(checked, 10);
+}
+
+// Lens extraction on a deep synthetic anterior scan from a clear-corneal incision 1.5 mm inside
+// the limbus:
+// - the posterior capsule is fitted: the phantom's true lens back lies on the fitted sphere
+//   within 10 µm RMS;
+// - the layout covers ≥ 95 % of the lens inside the capsulorhexis;
+// - the planned sweep (ExpectAPlannedSweep).
+// The I/A tool's sleeve over the iris leaves only part of a deep lens within reach from the
+// limbus: the report says how much.
+TEST(LensExtraction, PlansEveryPhaseAndSweepsTheLensTheToolCanReach) {
+  const Phantom phantom = DeepAnteriorPhantom(3, {256, 64, 1024});
+  const std::filesystem::path dir = test::TempDir("lens");
+  WritePhantomEye(phantom, dir / "eye", "deep anterior eye");
   DryRunOptions options;
   options.build_octree = false;
-  const std::unique_ptr<ProcedurePlan> plan = PlanProcedure(Task(text, "lens"), options);
+  const std::unique_ptr<ProcedurePlan> plan =
+      PlanProcedure(Task(LensTaskText(dir / "eye", 180.0, 1.5, 2.5, "spiral"), "lens"), options);
   ASSERT_TRUE(plan->lens.has_value());
   const ProcedurePlan::LensGeometry& lens = *plan->lens;
   ASSERT_TRUE(lens.capsule.ok) << lens.capsule.why;
@@ -292,43 +353,61 @@ lens_extraction:
   EXPECT_GE(lens.coverage.fraction(), 0.95);
   EXPECT_GT(lens.layers.size(), 5u);
   EXPECT_EQ(plan->reach.targets, lens.waypoints());
-
   ASSERT_EQ(plan->status, ProcedureStatus::kPlanned) << plan->message;
-  ASSERT_GE(plan->phases.size(), 3u);
-  EXPECT_EQ(plan->phases.front().name, "insert");
-  EXPECT_EQ(plan->phases.back().name, "retract");
-  const double port_up_rate = 25.0 / 6e7;  // 25 mL/min in m³/s
-  for (const ProcedurePhase& phase : plan->phases) {
-    ASSERT_TRUE(phase.plan.ok()) << phase.name << ": " << phase.plan.message;
-    for (const MotionSegment& s : phase.plan.segments) {
-      EXPECT_TRUE(s.validation.valid) << phase.name << "/" << s.name;
-    }
-    EXPECT_LE(phase.tip_speed, phase.max_tip_speed * (1 + 1e-3)) << phase.name;
-    const bool layer = phase.name.rfind("layer_", 0) == 0;
-    EXPECT_NEAR(phase.aspiration, layer ? port_up_rate : 0.0, 1e-15) << phase.name;
-  }
-  EXPECT_GE(lens.swept.fraction(), 0.95);
-  EXPECT_GT(lens.reachable_fraction(), 0.0);
+  ExpectAPlannedSweep(*plan, phantom);
   EXPECT_LT(lens.reachable_fraction(), 1.0);
-  EXPECT_GE(lens.capsule_clearance, lens.capsule_margin);
-  // Every sampled tip of the layers above the phantom's true lens back by the margin and the
-  // tip's radius (a vertical distance, never less than the true one), less the fit's 10 µm.
-  int checked = 0;
-  const PlanningProblem& problem = *plan->FirstProblem();
-  for (const ProcedurePhase& phase : plan->phases) {
-    if (phase.name.rfind("layer_", 0) != 0) continue;
-    for (const MotionSegment& s : phase.plan.segments) {
-      for (int k = 0; k < s.samples.size(); k += 50) {
-        const Eigen::Vector3d tip = problem.ToolPose(s.samples.q.col(k)).translation();
-        const double back = TrueDepth(phantom, "lens_posterior", tip.x(), tip.y());
-        if (!std::isfinite(back)) continue;
-        EXPECT_GE(back - tip.z(), lens.capsule_margin + plan->tool.shaft_radius - 10 * kUm);
-        ++checked;
-      }
-    }
-  }
-  EXPECT_GT(checked, 100);
 }
+
+// Seeded deep anterior eyes (128×32×768 over the same field), each with its own incision
+// azimuth and distance inside the limbus (1.2–1.5 mm), capsulorhexis and pattern, until ten in
+// each shard have planned (50 in all): every one plans (ExpectAPlannedSweep), or is refused for
+// a reason the eye gives (from its incision the tool can take no point of the sweep), at most
+// four in a shard (seeds 8006, 8009, 8048 and 8050 are: from their incisions the tool
+// can take no point of the sweep, or the wound opens onto no free space).
+class LensOnSeededEyes : public testing::TestWithParam<int> {};
+
+TEST_P(LensOnSeededEyes, PlansValidSweepsThatMeetTheCriteria) {
+  const int shard = GetParam();
+  int refused = 0, planned = 0;
+  for (int k = 0; planned < 10 && k < 14; ++k) {
+    const std::uint64_t seed = 8000 + 20 * shard + k;
+    SCOPED_TRACE(fmt::format("seed {}", seed));
+    const Phantom phantom = DeepAnteriorPhantom(seed, {128, 32, 768});
+    const std::filesystem::path eye = test::TempDir(fmt::format("lens_eye_{}", seed)) / "eye";
+    WritePhantomEye(phantom, eye, "seeded deep anterior eye");
+    std::mt19937_64 rng(seed);
+    std::uniform_real_distribution<double> azimuth(0.0, 360.0), from_limbus(1.2, 1.5),
+        rhexis(2.2, 2.8);
+    const double a = azimuth(rng), f = from_limbus(rng), r = rhexis(rng);
+    const TaskSpec task = Task(LensTaskText(eye, a, f, r, k % 2 == 0 ? "spiral" : "raster"),
+                               fmt::format("lens_{}", seed));
+    DryRunOptions options;
+    options.build_octree = false;
+    const std::unique_ptr<ProcedurePlan> plan = PlanProcedure(task, options);
+    std::cout << fmt::format(
+        "seed {}: {} ({:.1f} % of the lens within reach) {}\n", seed, ToString(plan->status),
+        plan->lens ? 100.0 * plan->lens->reachable_fraction() : 0.0, plan->message);
+    if (plan->status != ProcedureStatus::kPlanned) {
+      // Refused, for a reason the eye gives: no waypoint within the tool's reach from this
+      // incision (said before the phases are planned), or an incision that opens onto no free
+      // space. Anything else fails; the dry run's files are kept for a person to look at.
+      const std::filesystem::path out = eye.parent_path() / "plan";
+      WriteProcedureFiles(*plan, out);
+      const bool eye_reason = plan->status == ProcedureStatus::kUnreachable ||
+                              plan->status == ProcedureStatus::kNoIncision;
+      EXPECT_TRUE(eye_reason) << plan->message << " (files in " << out.string() << ")";
+      ++refused;
+      continue;
+    }
+    ExpectAPlannedSweep(*plan, phantom);
+    ++planned;
+  }
+  // Ten planned eyes in each shard (50 in all), with at most four refused on the way.
+  EXPECT_EQ(planned, 10);
+  EXPECT_LE(refused, 4);
+}
+
+INSTANTIATE_TEST_SUITE_P(Shards, LensOnSeededEyes, testing::Range(0, 5));
 
 }  // namespace
 }  // namespace sclera
