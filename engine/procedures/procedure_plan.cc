@@ -1033,6 +1033,13 @@ std::unique_ptr<ProcedurePlan> PlanProcedure(const TaskSpec& task, const DryRunO
     plan->bridged += BridgeGaps(&plan->scan, "ilm", options.bridge_gaps, nullptr);
     plan->bridged += BridgeGaps(&plan->scan, "rpe", options.bridge_gaps, &plan->rpe_bridged);
   }
+  if (plan->kind == EyeKind::kAnterior && options.bridge_gaps > 0.0) {
+    // So are the cornea's and the lens' surfaces (not the iris': its gap is the pupil).
+    for (const char* surface :
+         {"cornea_anterior", "cornea_posterior", "lens_anterior", "lens_posterior"}) {
+      plan->bridged += BridgeGaps(&plan->scan, surface, options.bridge_gaps, nullptr);
+    }
+  }
   plan->timing.load = Seconds(t0);
 
   Progress(options, "building the anatomy model", 0.25);

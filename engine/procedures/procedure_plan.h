@@ -61,9 +61,10 @@ struct DryRunOptions {
   double resolution = 20e-6;                 ///< of the occupancy tree [m]
   bool build_octree = true;                  ///< for the `.bt` file
   GlobeOptions globe;
-  /// Gaps in the ILM and the RPE at most this wide along a grid row or column, between nodes
-  /// where the segmentation found them, are bridged linearly (the layers are continuous); wider
-  /// ones stay unknown [m]. 0: none.
+  /// Gaps in the ILM and the RPE (a posterior eye), in the cornea's and the lens' surfaces (an
+  /// anterior eye), at most this wide along a grid row or column, between nodes where the
+  /// segmentation found them, are bridged linearly (those surfaces are continuous); wider ones
+  /// stay unknown [m]. 0: none.
   double bridge_gaps = 0.12e-3;
   /// Told what is being done and how far along it is (0…1), from the calling thread.
   std::function<void(std::string_view step, double fraction)> progress;
