@@ -94,14 +94,17 @@ SplineTrajectory SplineTrajectory::Through(const Eigen::MatrixXd& waypoints,
 TrajectorySamples Sample(const SplineTrajectory& trajectory, double rate) {
   TrajectorySamples s;
   const double T = trajectory.duration();
-  const int n = static_cast<int>(std::ceil(T * rate - 1e-9)) + 1;
+  // A last step shorter than a thousandth of the period (a duration a hair over a whole number
+  // of periods, from the margins kept on limits) is merged into the one before: the last sample
+  // sits at the end, at most that much more than a period after the one before it.
+  const int n = static_cast<int>(std::ceil(T * rate - 1e-3)) + 1;
   s.t.resize(n);
   s.q.resize(trajectory.dofs(), n);
   s.v.resize(trajectory.dofs(), n);
   s.a.resize(trajectory.dofs(), n);
   Eigen::VectorXd q, v, a;
   for (int k = 0; k < n; ++k) {
-    const double t = std::min(T, k / rate);
+    const double t = k + 1 == n ? T : std::min(T, k / rate);
     s.t[k] = t;
     trajectory.Evaluate(t, &q, &v, &a);
     s.q.col(k) = q;

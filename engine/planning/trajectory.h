@@ -43,7 +43,8 @@ struct SplineTrajectory {
 };
 
 /// Samples of a trajectory at a fixed rate (1 kHz for execution): time, and per DOF position,
-/// velocity and acceleration. The last sample is at the trajectory's end.
+/// velocity and acceleration. The last sample is at the trajectory's end (a last step shorter than
+/// a thousandth of the period merged into the one before).
 struct TrajectorySamples {
   std::vector<double> t;    ///< [s]
   Eigen::MatrixXd q, v, a;  ///< dofs × samples

@@ -729,6 +729,22 @@ TEST(Cli, AnatomyBuildRejectsBadResolutions) {
 // The main job: the shipped subretinal task planned on the shipped posterior eye. The report's
 // criteria hold; its trajectory ends back where it began, at rest, the plunger through its
 // stroke; its times run on at 1 kHz.
+// A CSV file's rows of numbers, its header line in `header`.
+std::vector<std::vector<double>> ReadCsv(const std::filesystem::path& file, std::string* header) {
+  std::ifstream csv(file);
+  std::getline(csv, *header);
+  std::vector<std::vector<double>> rows;
+  std::string line;
+  while (std::getline(csv, line)) {
+    std::vector<double> row;
+    std::stringstream cells(line);
+    std::string cell;
+    while (std::getline(cells, cell, ',')) row.push_back(std::stod(cell));
+    rows.push_back(std::move(row));
+  }
+  return rows;
+}
+
 TEST(Cli, PlanDryRunsTheShippedSubretinalTask) {
   const std::filesystem::path dir = test::TempDir("cli_plan") / "plan";
   const std::filesystem::path task = test::DataDir() / "tasks" / "subretinal_injection.yaml";
@@ -765,18 +781,9 @@ TEST(Cli, PlanDryRunsTheShippedSubretinalTask) {
     })) << prefix;
   }
   // The CSV: one row per millisecond, d5 from 0 to the 0.2 mm stroke, d3 back where it began.
-  std::ifstream csv(dir / "trajectory.csv");
-  std::string line;
-  std::getline(csv, line);
-  EXPECT_EQ(line.substr(0, 48), "t_s,theta1_deg,theta2_deg,d3_mm,theta4_deg,d5_mm");
-  std::vector<std::vector<double>> rows;
-  while (std::getline(csv, line)) {
-    std::vector<double> row;
-    std::stringstream cells(line);
-    std::string cell;
-    while (std::getline(cells, cell, ',')) row.push_back(std::stod(cell));
-    rows.push_back(row);
-  }
+  std::string header;
+  const std::vector<std::vector<double>> rows = ReadCsv(dir / "trajectory.csv", &header);
+  EXPECT_EQ(header.substr(0, 48), "t_s,theta1_deg,theta2_deg,d3_mm,theta4_deg,d5_mm");
   ASSERT_GT(rows.size(), 1000u);
   EXPECT_EQ(static_cast<int>(rows.size()),
             j["plan"]["samples"].get<int>() - static_cast<int>(j["plan"]["segments"].size()) + 1);
@@ -792,6 +799,47 @@ TEST(Cli, PlanDryRunsTheShippedSubretinalTask) {
   EXPECT_THAT(human.out, ContainsRegex("subretinal_injection on posterior: planned"));
   EXPECT_THAT(human.out, ContainsRegex("near_field .* solved"));
   EXPECT_THAT(human.out, ContainsRegex("criteria: depth error"));
+}
+
+// The shipped lens example on the shipped deep anterior eye: planned, every phase solved in
+// order (insert, the layers, retract), the criteria in the report and met, the reach below the
+// whole lens and the swept part of it ≥ 95 %, the CSV at 1 kHz back where it began.
+TEST(Cli, PlanDryRunsTheShippedLensTask) {
+  const std::filesystem::path dir = test::TempDir("cli_plan_lens") / "plan";
+  const std::filesystem::path task = test::DataDir() / "tasks" / "lens_extraction.yaml";
+  const Outcome o = RunSclera("plan " + task.string() + " --out " + dir.string() + " --json");
+  ASSERT_EQ(o.exit_code, 0) << o.err << o.out;
+  EXPECT_THAT(o.err, HasSubstr("layer"));  // progress on stderr
+  const Json j = Json::parse(o.out);
+  EXPECT_EQ(j["status"], "planned") << j["message"];
+  EXPECT_EQ(j["procedure"], "lens_extraction");
+  EXPECT_EQ(j["criteria"]["met"], true);
+  EXPECT_GE(j["criteria"]["swept_fraction_of_reachable"].get<double>(), 0.95);
+  EXPECT_GE(j["criteria"]["capsule_clearance_mm"].get<double>(),
+            j["criteria"]["capsule_margin_mm"].get<double>());
+  EXPECT_GT(j["lens"]["reachable_fraction"].get<double>(), 0.0);
+  EXPECT_LT(j["lens"]["reachable_fraction"].get<double>(), 1.0);
+  EXPECT_GE(j["lens"]["coverage"].get<double>(), 0.95);
+  ASSERT_GE(j["phases"].size(), 3u);
+  EXPECT_EQ(j["phases"].front()["name"], "insert");
+  EXPECT_EQ(j["phases"].back()["name"], "retract");
+  for (const Json& p : j["phases"]) {
+    EXPECT_EQ(p["status"], "solved") << p["name"];
+    const bool layer = p["name"].get<std::string>().starts_with("layer_");
+    EXPECT_DOUBLE_EQ(p["aspiration_ml_min"].get<double>(), layer ? 25.0 : 0.0) << p["name"];
+  }
+  EXPECT_EQ(j["plan"]["violations"].size(), 0u);
+  // The CSV: a row every millisecond (each segment's last sample at its end, at rest, at most a
+  // microsecond beyond; the times printed to the microsecond), the arm back where it began.
+  std::string header;
+  const std::vector<std::vector<double>> rows = ReadCsv(dir / "trajectory.csv", &header);
+  EXPECT_EQ(header.substr(0, 42), "t_s,theta1_deg,theta2_deg,d3_mm,theta4_deg");
+  ASSERT_GT(rows.size(), 1000u);
+  for (std::size_t k = 1; k < rows.size(); ++k) {
+    const double dt = rows[k][0] - rows[k - 1][0];
+    ASSERT_TRUE(dt > 0.0 && dt <= 1e-3 + 1e-5) << "row " << k << ": " << dt;
+  }
+  for (int c = 1; c <= 4; ++c) EXPECT_NEAR(rows.back()[c], rows.front()[c], 1e-6) << c;
 }
 
 TEST(Cli, PlanRejectsBadTasksAndEyes) {

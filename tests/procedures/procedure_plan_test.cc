@@ -362,8 +362,8 @@ TEST(LensExtraction, PlansEveryPhaseAndSweepsTheLensTheToolCanReach) {
 // azimuth and distance inside the limbus (1.2–1.5 mm), capsulorhexis and pattern, until ten in
 // each shard have planned (50 in all): every one plans (ExpectAPlannedSweep), or is refused for
 // a reason the eye gives (from its incision the tool can take no point of the sweep), at most
-// four in a shard (seeds 8006, 8009, 8048 and 8050 are: from their incisions the tool
-// can take no point of the sweep, or the wound opens onto no free space).
+// four in a shard (seeds 8006 and 8009 are: from their incisions the tool can take no point of
+// the sweep).
 class LensOnSeededEyes : public testing::TestWithParam<int> {};
 
 TEST_P(LensOnSeededEyes, PlansValidSweepsThatMeetTheCriteria) {
