@@ -361,9 +361,8 @@ TEST(LensExtraction, PlansEveryPhaseAndSweepsTheLensTheToolCanReach) {
 // Seeded deep anterior eyes (128×32×768 over the same field), each with its own incision
 // azimuth and distance inside the limbus (1.2–1.5 mm), capsulorhexis and pattern, until ten in
 // each shard have planned (50 in all): every one plans (ExpectAPlannedSweep), or is refused for
-// a reason the eye gives (from its incision the tool can take no point of the sweep), at most
-// four in a shard (seeds 8006 and 8009 are: from their incisions the tool can take no point of
-// the sweep).
+// a reason the eye gives (from its incision the tool can take no point of the sweep, or the
+// wound opens onto no free space), at most four in a shard.
 class LensOnSeededEyes : public testing::TestWithParam<int> {};
 
 TEST_P(LensOnSeededEyes, PlansValidSweepsThatMeetTheCriteria) {
