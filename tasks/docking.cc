@@ -109,7 +109,8 @@ RigidTransform DockingPose(const RobotDescription& robot, const std::string& arm
   std::vector<Eigen::Vector3d> sample;
   const std::size_t stride = std::max<std::size_t>(1, targets_M.size() / 150);
   for (std::size_t i = 0; i < targets_M.size(); i += stride) sample.push_back(targets_M[i]);
-  if (Score(spm, centred, p_M_incision, sample).reached == static_cast<int>(sample.size())) {
+  DockingScore best_score = Score(spm, centred, p_M_incision, sample);
+  if (best_score.reached == static_cast<int>(sample.size())) {
     return RigidTransform(centred, p_M_incision);
   }
   // A region wider than the centred docking reaches: the orientation that reaches the most of
@@ -119,7 +120,6 @@ RigidTransform DockingPose(const RobotDescription& robot, const std::string& arm
   // about the best at 5°, 2.5°, 1.25° and 0.6°.
   Eigen::Vector3d e1 = u.unitOrthogonal(), e2 = u.cross(e1);
   Eigen::Matrix3d best = centred;
-  DockingScore best_score = Score(spm, centred, p_M_incision, sample);
   double best_tilt = 0.0, best_azimuth = 0.0, best_spin = 0.0;
   const double deg = std::numbers::pi / 180.0;
   const auto consider = [&](double tilt, double azimuth, double spin) {

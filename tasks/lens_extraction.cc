@@ -203,6 +203,7 @@ SweepCoverage MeasureSweepCoverage(const LensExtractionSpec& spec, const Geometr
       for (int i = 0; i < nx; ++i) {
         const Eigen::Vector3d q = origin + spacing * Eigen::Vector3d(i, j, k);
         if (!InSweepRegion(spec, scan, *la, capsule, axis_M, capsule_margin, q)) continue;
+        ++c.region;
         if (counted && !counted(q)) continue;
         ++c.samples;
         c.swept += swept[index(i, j, k)] ? 1 : 0;

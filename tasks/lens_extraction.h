@@ -60,8 +60,9 @@ struct SweepLayer {
 /// diagonal, √((track_spacing/2)² + (layer_thickness/2)²), of it. The success criterion asks
 /// ≥ 95 %.
 struct SweepCoverage {
-  int samples = 0;
-  int swept = 0;
+  int samples = 0;  ///< the region's lattice samples counted
+  int swept = 0;    ///< of them, those a point reaches
+  int region = 0;   ///< the region's lattice samples, counted or not
   [[nodiscard]] double fraction() const {
     return samples > 0 ? static_cast<double>(swept) / samples : 0.0;
   }

@@ -237,8 +237,10 @@ void Append(MotionPlan* plan, MotionPlan next) {
 
 // The arm: nominal, docked with its RCM on the incision aimed at the targets (DockingPose), or
 // where a calibration file says (the stage then planned too); then every target's reach, before
-// any planning time is spent. False, with the status set, when a target is out of reach.
-bool DockAndCheckReach(ProcedurePlan* plan, const std::vector<Eigen::Vector3d>& targets) {
+// any planning time is spent. False, with the status set, when fewer than `needed` targets (all
+// of them by default) are within reach.
+bool DockAndCheckReach(ProcedurePlan* plan, const std::vector<Eigen::Vector3d>& targets,
+                       std::optional<int> needed = std::nullopt) {
   const TaskSpec& task = plan->task;
   const Calibration calibration =
       task.calibration
@@ -248,7 +250,7 @@ bool DockAndCheckReach(ProcedurePlan* plan, const std::vector<Eigen::Vector3d>& 
   plan->arm = std::make_unique<CalibratedArm>(plan->robot, calibration);
   plan->stage_dofs = task.calibration.has_value();
   plan->reach = CheckReach(*plan->arm, targets);
-  if (!plan->reach.all()) {
+  if (plan->reach.reachable < needed.value_or(plan->reach.targets)) {
     Fail(plan, ProcedureStatus::kUnreachable, "docked at the incision, " + plan->reach.Summary());
     return false;
   }
@@ -680,10 +682,7 @@ void PlanLens(ProcedurePlan* plan, const DryRunOptions& options) {
   }
   // Docked for the most of the lens; what lies beyond the arm's cone is reported, and refused
   // only when none of it is within reach.
-  DockAndCheckReach(plan, targets);
-  if (plan->reach.reachable == 0) return;
-  plan->status = ProcedureStatus::kPlanFailed;
-  plan->message.clear();
+  if (!DockAndCheckReach(plan, targets, 1)) return;
 
   // The wound toward the lens' front in the capsulorhexis' centre (through the pupil); inside
   // it every obstacle but the lens counts.
@@ -889,10 +888,6 @@ void PlanLens(ProcedurePlan* plan, const DryRunOptions& options) {
   };
   lens.swept = MeasureSweepCoverage(spec, plan->scan, lens.capsule, lens.axis_M, tip_margin, tips,
                                     0.1 * kMm, counted);
-  const std::vector<Eigen::Vector3d> none;
-  lens.region_samples =
-      MeasureSweepCoverage(spec, plan->scan, lens.capsule, lens.axis_M, tip_margin, none, 0.1 * kMm)
-          .samples;
   if (!lens.Met()) {
     return Fail(
         plan, ProcedureStatus::kCriteriaNotMet,

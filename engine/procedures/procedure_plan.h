@@ -117,17 +117,16 @@ struct ProcedurePlan {
     /// The waypoints the tool can take: within the docked arm's limits, with the margins kept.
     int valid_waypoints = 0;
     int runs_left_out = 0;  ///< runs of waypoints no valid motion reached
-    /// The lens the tool can reach (the sweep region's lattice samples at which it can stand),
-    /// and how much of it the planned tip sweeps: the first criterion, ≥ 95 %.
+    /// The lens the tool can reach (the sweep region's lattice samples at which it can stand, of
+    /// `swept.region`), and how much of it the planned tip sweeps: the first criterion, ≥ 95 %.
     SweepCoverage swept;
-    int region_samples = 0;  ///< all of the sweep region's lattice samples
     /// The tool's least clearance to the fitted posterior capsule over the sweep (its tip's
     /// clearance less the tip's radius) [m]: the second criterion, ≥ capsule_margin.
     double capsule_clearance = 0.0;
     [[nodiscard]] int waypoints() const;
     /// The part of the sweep region within the tool's reach.
     [[nodiscard]] double reachable_fraction() const {
-      return region_samples > 0 ? static_cast<double>(swept.samples) / region_samples : 0.0;
+      return swept.region > 0 ? static_cast<double>(swept.samples) / swept.region : 0.0;
     }
     [[nodiscard]] bool Met() const {
       return swept.samples > 0 && swept.fraction() >= 0.95 && capsule_clearance >= capsule_margin;
