@@ -6,5 +6,6 @@ sclera_test(planning_tests
     planning/planning_problem_test.cc
     planning/trajectory_optimizer_test.cc
     planning/trajectory_test.cc
+    planning/validation_test.cc
     support/planning_scenes.cc
   LIBS sclera::planning)

@@ -41,6 +41,16 @@ struct ValidationResult {
   int samples = 0;
 };
 
+/// How much of a trajectory validation looks at.
+struct ValidationOptions {
+  /// Stop once a violation is found: for a motion that is only tried (a straight move before a
+  /// planned one, say), where what matters is whether it keeps the contract. The result then
+  /// holds the violations of the earliest stretch of samples found breaking it (the same on
+  /// every run) and no clearance summary. Off, every sample is checked and every kind of
+  /// violation reported.
+  bool stop_at_first = false;
+};
+
 /// The safety contract (DESIGN.md) at every sample: position, velocity and acceleration limits
 /// (relative tolerance 1e-9), RCM error ≤ the problem's bound, every obstacle label's margin,
 /// finite values; then the motion between consecutive samples. Margins are certified, not
@@ -50,8 +60,10 @@ struct ValidationResult {
 /// samples no bound clears gets the continuous check (PlanningProblem::CheckMotion). Each
 /// obstacle label's least clearance (a figure of the report; the margins are proven above) is
 /// found on every 20th sample (64 in all over a long motion) and refined by golden section over the
-/// samples about each of its coarse local minima within 20 µm of the least.
+/// samples about each of its coarse local minima within 20 µm of the least. The samples are
+/// checked in fixed blocks on the machine's cores; the result does not depend on their number.
 [[nodiscard]] ValidationResult ValidateTrajectory(const PlanningProblem& problem,
-                                                  const TrajectorySamples& samples);
+                                                  const TrajectorySamples& samples,
+                                                  const ValidationOptions& options = {});
 
 }  // namespace sclera

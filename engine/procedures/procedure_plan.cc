@@ -69,14 +69,15 @@ double LeastEndFaceClearance(const PlanningProblem& problem, const AnatomyModel&
 
 // A segment validated on its problem, as a one-segment motion plan.
 MotionPlan SegmentPlan(const PlanningProblem& problem, std::string name,
-                       SplineTrajectory trajectory, double rate) {
+                       SplineTrajectory trajectory, double rate,
+                       const ValidationOptions& validation = {}) {
   MotionPlan plan;
   const Clock::time_point t0 = Clock::now();
   MotionSegment segment;
   segment.name = std::move(name);
   segment.trajectory = std::move(trajectory);
   segment.samples = Sample(segment.trajectory, rate);
-  segment.validation = ValidateTrajectory(problem, segment.samples);
+  segment.validation = ValidateTrajectory(problem, segment.samples, validation);
   segment.rcm_bound = problem.rcm_bound();
   plan.validate_time = Seconds(t0);
   plan.total_time = plan.validate_time;
@@ -213,11 +214,12 @@ void Finish(ProcedurePhase* phase) {
 
 // The straight motion from a to b slowed to `speed`, validated on `problem` from a.
 MotionPlan StraightSegment(const PlanningProblem& problem, const Configuration& a,
-                           const Configuration& b, std::string name, double speed, double rate) {
+                           const Configuration& b, std::string name, double speed, double rate,
+                           const ValidationOptions& validation = {}) {
   const PlanningProblem from_a = problem.WithStart(a);
   SplineTrajectory t = StraightMotion(from_a, a, b);
   LimitTipSpeed(from_a, &t, speed, rate);
-  return SegmentPlan(from_a, std::move(name), std::move(t), rate);
+  return SegmentPlan(from_a, std::move(name), std::move(t), rate, validation);
 }
 
 // `next`'s segments after `plan`'s (its status and message when it failed), times added.
@@ -631,7 +633,9 @@ SplineTrajectory SweepTrajectory(const PlanningProblem& problem, const SweepRun&
 MotionPlan MoveTo(const PlanningProblem& problem, const Configuration& a, const Configuration& b,
                   std::string name, double speed, const MotionPlannerOptions& planner,
                   double rate) {
-  MotionPlan straight = StraightSegment(problem, a, b, name, speed, rate);
+  // Only tried: its validation stops at the first violation (when it passes, it checked all).
+  MotionPlan straight =
+      StraightSegment(problem, a, b, name, speed, rate, ValidationOptions{.stop_at_first = true});
   if (straight.ok()) return straight;
   GoalSpec goal;
   goal.p_M_tip = problem.ToolPose(b).translation();

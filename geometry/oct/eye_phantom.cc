@@ -1,4 +1,5 @@
 #include "geometry/oct/eye_phantom.h"
+#include "geometry/math/parallel.h"
 #include "geometry/math/refraction.h"
 
 #include <algorithm>
@@ -477,25 +478,6 @@ std::uint64_t RowSeed(std::uint64_t seed, std::int64_t row, int stream) {
   std::array<std::uint32_t, 2> words{};
   seq.generate(words.begin(), words.end());
   return (static_cast<std::uint64_t>(words[0]) << 32) | words[1];
-}
-
-// Runs body(i) for i in [0, n) on the machine's cores.
-template <typename Body>
-void ParallelFor(std::int64_t n, const Body& body) {
-  if (n == 1) {
-    body(0);
-    return;
-  }
-  const std::int64_t threads = std::clamp<std::int64_t>(std::thread::hardware_concurrency(), 1,
-                                                        std::min<std::int64_t>(n, 16));
-  std::atomic<std::int64_t> next{0};
-  std::vector<std::thread> pool;
-  for (std::int64_t t = 0; t < threads; ++t) {
-    pool.emplace_back([&] {
-      for (std::int64_t i = next++; i < n; i = next++) body(i);
-    });
-  }
-  for (std::thread& t : pool) t.join();
 }
 
 // In-place separable convolution of a complex field along one axis of an (n0, n1, n2) grid,

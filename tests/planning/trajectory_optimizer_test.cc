@@ -396,24 +396,11 @@ TEST(TrajectoryOptimizer, APathThroughAPostFailsNamingTheClearance) {
   o.posts = {{-1.0 * kMm, 0.0, 0.8 * kMm}};
   const auto scene = test::MakeAnteriorScene(o);
   const PlanningProblem sampler = scene->Problem(Configuration::Zero(4), Eigen::Vector3d::Zero());
-  // Two valid configurations with their tips beyond the post, on either side of the line from
-  // the incision through it: the straight motion between them sweeps the shaft through it.
-  std::optional<std::vector<Configuration>> path;
-  for (double side = 1.0 * kMm; side <= 2.0 * kMm && !path; side += 0.1 * kMm) {
-    for (double z = 2.7 * kMm; z <= 3.3 * kMm && !path; z += 0.1 * kMm) {
-      const std::vector<Configuration> a =
-          scene->Problem(Configuration::Zero(4), Eigen::Vector3d(0.3 * kMm, side, z))
-              .GoalConfigurations();
-      const std::vector<Configuration> b =
-          scene->Problem(Configuration::Zero(4), Eigen::Vector3d(0.3 * kMm, -side, z))
-              .GoalConfigurations();
-      if (a.empty() || b.empty()) continue;
-      if (sampler.Check(0.5 * (a.front() + b.front())) != PlanningProblem::Violation::kClearance) {
-        continue;
-      }
-      path = std::vector<Configuration>{a.front(), b.front()};
-    }
-  }
+  // The straight motion between the two sweeps the shaft through the post.
+  const auto across = test::AcrossAPost(*scene);
+  ASSERT_TRUE(across);
+  const std::optional<std::vector<Configuration>> path =
+      std::vector<Configuration>{across->first, across->second};
   ASSERT_TRUE(path);
   const PlanningProblem problem = scene->Problem(path->front(), Tip(sampler, path->back()));
   const OptimizerResult r = OptimizeTrajectory(problem, *path);

@@ -302,4 +302,23 @@ std::optional<Eigen::Vector3d> TipOnRay(const PlanningScene& scene, double azimu
   return std::nullopt;
 }
 
+std::optional<std::pair<Configuration, Configuration>> AcrossAPost(const PlanningScene& scene) {
+  const PlanningProblem sampler = scene.Problem(Configuration::Zero(4), Eigen::Vector3d::Zero());
+  for (double side = 1.0 * kMm; side <= 2.0 * kMm; side += 0.1 * kMm) {
+    for (double z = 2.7 * kMm; z <= 3.3 * kMm; z += 0.1 * kMm) {
+      const std::vector<Configuration> a =
+          scene.Problem(Configuration::Zero(4), Eigen::Vector3d(0.3 * kMm, side, z))
+              .GoalConfigurations();
+      const std::vector<Configuration> b =
+          scene.Problem(Configuration::Zero(4), Eigen::Vector3d(0.3 * kMm, -side, z))
+              .GoalConfigurations();
+      if (a.empty() || b.empty()) continue;
+      if (sampler.Check(0.5 * (a.front() + b.front())) == PlanningProblem::Violation::kClearance) {
+        return std::pair{a.front(), b.front()};
+      }
+    }
+  }
+  return std::nullopt;
+}
+
 }  // namespace sclera::test

@@ -4,6 +4,7 @@
 #include <memory>
 #include <optional>
 #include <random>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -107,5 +108,12 @@ struct LongMove {
 /// at the first depth from 2.6 mm to 3.45 mm (50 µm steps) a leavable configuration reaches.
 [[nodiscard]] std::optional<Eigen::Vector3d> TipOnRay(const PlanningScene& scene, double azimuth,
                                                       double reach);
+
+/// Two valid configurations with their tips beyond a post at (−1 mm, 0), on either side of the
+/// line from the incision through it (tips at x = 0.3 mm, y = ±1…2 mm, 2.7–3.3 mm deep): the
+/// straight motion between them sweeps the shaft through the post (its midpoint breaks a
+/// clearance). Nullopt when the scene has no such pair.
+[[nodiscard]] std::optional<std::pair<Configuration, Configuration>> AcrossAPost(
+    const PlanningScene& scene);
 
 }  // namespace sclera::test
