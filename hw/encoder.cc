@@ -6,14 +6,15 @@ namespace sclera {
 
 EncoderModel::EncoderModel(const RobotDescription& robot) {
   for (int j = 0; j < kNumArmJoints; ++j) resolution_[j] = robot.joints[j].resolution;
+  resolution_[kDriveD5] = robot.tool_drive.resolution;
 }
 
-std::int64_t EncoderModel::ToCounts(int joint, double value) const {
-  return static_cast<std::int64_t>(std::llround(value / resolution_[joint]));
+std::int64_t EncoderModel::ToCounts(int drive, double value) const {
+  return static_cast<std::int64_t>(std::llround(value / resolution_[drive]));
 }
 
-double EncoderModel::FromCounts(int joint, std::int64_t counts) const {
-  return static_cast<double>(counts) * resolution_[joint];
+double EncoderModel::FromCounts(int drive, std::int64_t counts) const {
+  return static_cast<double>(counts) * resolution_[drive];
 }
 
 Eigen::Matrix<std::int64_t, kNumArmJoints, 1> EncoderModel::ToCounts(const JointVector& q) const {

@@ -18,6 +18,7 @@ packages=(
   libopencv-dev
   liboctomap-dev libfcl-dev libccd-dev libdynamicedt3d-dev
   libompl-dev coinor-libipopt-dev
+  libsqlite3-dev libboost-dev
   clang-14 libfuzzer-14-dev
   python3-onnx
 )

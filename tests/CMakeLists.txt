@@ -28,7 +28,8 @@ sclera_test(oct_tests
   LIBS sclera::geometry)
 
 sclera_test(hw_tests
-  SOURCES hw/encoder_test.cc
+  SOURCES hw/cia402_test.cc hw/encoder_test.cc hw/identification_test.cc
+    hw/no_allocation_test.cc hw/simulated_arm_test.cc hw/simulated_stage_test.cc
   LIBS sclera::hw)
 
 sclera_test(engine_tests
@@ -50,3 +51,4 @@ sclera_test(tasks_tests
     tasks/subretinal_injection_test.cc tasks/task_file_test.cc support/synthetic_scan.cc
   LIBS sclera::tasks)
 include(${CMAKE_CURRENT_SOURCE_DIR}/procedures.cmake OPTIONAL)
+include(${CMAKE_CURRENT_SOURCE_DIR}/execution.cmake OPTIONAL)

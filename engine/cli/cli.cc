@@ -7,9 +7,11 @@
 #include "engine/cli/anatomy_commands.h"
 #include "engine/cli/calibration_commands.h"
 #include "engine/cli/commands.h"
+#include "engine/cli/hw_commands.h"
 #include "engine/cli/oct_commands.h"
 #include "engine/cli/parse.h"
 #include "engine/cli/plan_command.h"
+#include "engine/cli/record_commands.h"
 #include "geometry/io/yaml_reader.h"
 #include "geometry/oct/nrrd.h"
 
@@ -209,6 +211,41 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   plan_cmd->add_option("--out", plan.out, "Output folder")->required();
   plan_cmd->add_flag("--json", plan.json, "Machine-readable output (the report)");
 
+  CLI::App* hw_cmd = app.add_subcommand("hw", "Hardware layer: the simulated robot's drives");
+  hw_cmd->require_subcommand(1);
+  HwStepCliOptions hw_step;
+  CLI::App* hw_step_cmd = hw_cmd->add_subcommand(
+      "step",
+      "Step one joint of the simulated robot; record it at 1 kHz and identify its "
+      "closed-loop bandwidth (paper, Manipulator Dynamics)");
+  hw_step_cmd->add_option("--robot", hw_step.robot_file, "Robot file (default: iriss2)");
+  hw_step_cmd->add_option("--joint", hw_step.joint, "theta1, theta2, d3 or theta4")->required();
+  hw_step_cmd
+      ->add_option("--amplitude", hw_step.amplitude,
+                   "Step size with its unit, e.g. '0.1 deg' or '0.05 mm'")
+      ->required();
+  hw_step_cmd->add_option("--duration", hw_step.duration, "Record length (default '1 s')");
+  hw_step_cmd->add_option("--seed", hw_step.seed, "Seed of the bus jitter (default 1)");
+  hw_step_cmd->add_option("--out", hw_step.out, "CSV to write: t_s, command, measured")->required();
+  hw_step_cmd->add_flag("--json", hw_step.json, "Machine-readable output");
+
+  CLI::App* record_cmd = app.add_subcommand("record", "Run records (RUN.sqlite): show, export");
+  record_cmd->require_subcommand(1);
+  RecordShowOptions record_show;
+  CLI::App* record_show_cmd = record_cmd->add_subcommand(
+      "show", "The run's outcome, samples, tracking and events, and the database's integrity");
+  record_show_cmd->add_option("record", record_show.record, "The run record (RUN.sqlite)")
+      ->required();
+  record_show_cmd->add_flag("--json", record_show.json, "Machine-readable output");
+  RecordExportOptions record_export;
+  CLI::App* record_export_cmd = record_cmd->add_subcommand(
+      "export", "Write the record's samples, events and run as CSV files (units in the names)");
+  record_export_cmd->add_option("record", record_export.record, "The run record (RUN.sqlite)")
+      ->required();
+  record_export_cmd->add_option("--csv", record_export.csv_dir, "Folder for the CSV files")
+      ->required();
+  record_export_cmd->add_flag("--json", record_export.json, "Machine-readable output");
+
   std::vector<std::string> reversed(args.rbegin(), args.rend());
   try {
     app.parse(reversed);
@@ -236,6 +273,9 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
     if (calibrate_cmd->parsed()) return RunCalibrate(calibrate, out);
     if (query_cmd->parsed()) return RunAnatomyQuery(anatomy_query, out, err);
     if (plan_cmd->parsed()) return RunPlan(plan, out, err);
+    if (hw_step_cmd->parsed()) return RunHwStep(hw_step, out);
+    if (record_show_cmd->parsed()) return RunRecordShow(record_show, out);
+    if (record_export_cmd->parsed()) return RunRecordExport(record_export, out);
     return RunDemo(demo, out);
   } catch (const UsageError& e) {
     err << "sclera: " << e.what() << "\n";

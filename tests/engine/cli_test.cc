@@ -19,6 +19,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "engine/execution/run_record.h"
 #include "geometry/kinematics/calibrated_arm.h"
 #include "geometry/oct/eye_phantom.h"
 #include "geometry/oct/nrrd.h"
@@ -862,6 +863,162 @@ TEST(Cli, PlanRejectsBadTasksAndEyes) {
   EXPECT_THAT(b.err, HasSubstr("subretinal_injection needs a posterior eye; this one is anterior"));
   const Outcome c = RunSclera("plan " + task.string() + " --out");
   EXPECT_EQ(c.exit_code, 2);
+}
+
+// `sclera hw step`: the simulated robot's step response at 1 kHz, as the paper recorded it.
+TEST(Cli, HwStepRecordsAStepAt1kHz) {
+  const std::filesystem::path dir = test::TempDir("cli_hw_step");
+  const std::filesystem::path csv = dir / "theta1.csv";
+  const Outcome o =
+      RunSclera("hw step --joint theta1 --amplitude '0.1 deg' --out " + csv.string() + " --json");
+  ASSERT_EQ(o.exit_code, 0) << o.err;
+  const Json j = Json::parse(o.out);
+  EXPECT_EQ(j["joint"], "theta1");
+  EXPECT_EQ(j["unit"], "deg");
+  EXPECT_EQ(j["rows"], 1000);
+  EXPECT_FALSE(j["saturated"].get<bool>());
+  // The paper's 37.5 Hz, within 10 %.
+  EXPECT_NEAR(j["bandwidth_hz"].get<double>(), 37.5, 3.75);
+
+  std::ifstream in(csv);
+  std::string header;
+  std::getline(in, header);
+  EXPECT_EQ(header, "t_s,command,measured");
+  std::vector<std::array<double, 3>> rows;
+  for (std::string line; std::getline(in, line);) {
+    std::array<double, 3> r{};
+    char c1 = 0, c2 = 0;
+    std::istringstream(line) >> r[0] >> c1 >> r[1] >> c2 >> r[2];
+    ASSERT_EQ(c1, ',');
+    ASSERT_EQ(c2, ',');
+    rows.push_back(r);
+  }
+  ASSERT_EQ(rows.size(), 1000u);
+  const double count = 0.0054;  // θ1's printed resolution [deg]
+  for (std::size_t k = 0; k < rows.size(); ++k) {
+    ASSERT_NEAR(rows[k][0], 1e-3 * static_cast<double>(k), 1e-9);  // 1 kHz
+    // Readings sit on the encoder's count grid.
+    ASSERT_NEAR(rows[k][2] / count, std::round(rows[k][2] / count), 1e-3) << k;
+  }
+  // The command steps once by 0.1° (to the count); the measurement starts with it and follows
+  // it without overshoot, settling within a count.
+  const double before = rows.front()[1], after = rows.back()[1];
+  EXPECT_NEAR(after - before, 0.1, count);
+  int steps = 0;
+  for (std::size_t k = 1; k < rows.size(); ++k) steps += rows[k][1] != rows[k - 1][1];
+  EXPECT_EQ(steps, 1);
+  EXPECT_EQ(rows.front()[2], before);
+  for (std::size_t k = 1; k < rows.size(); ++k) {
+    ASSERT_GE(rows[k][2], rows[k - 1][2] - 1e-9) << k;
+    ASSERT_LE(rows[k][2], after + count) << k;
+  }
+  EXPECT_NEAR(rows.back()[2], after, count);
+  // 63 % of the way after a few tens of milliseconds (a 37.5 Hz loop), not at once.
+  const std::size_t step_row = static_cast<std::size_t>(
+      std::find_if(rows.begin(), rows.end(), [&](const auto& r) { return r[1] != before; }) -
+      rows.begin());
+  EXPECT_EQ(rows[step_row][2], before);
+  const double at_5ms = (rows[step_row + 5][2] - before) / (after - before);
+  EXPECT_GT(at_5ms, 0.2);
+  EXPECT_LT(at_5ms, 0.9);
+
+  // The human summary is one line naming the joint and the bandwidth.
+  const Outcome h = RunSclera(
+      "hw step --joint d3 --amplitude '0.05 mm' --duration '500 ms' "
+      "--seed 3 --out " +
+      (dir / "d3.csv").string());
+  ASSERT_EQ(h.exit_code, 0) << h.err;
+  EXPECT_THAT(h.out,
+              ContainsRegex(R"(^d3: 0\.0[45][0-9]* mm step .*500 rows at 1 kHz .*)"
+                            R"(closed-loop bandwidth 1[2-4]\.[0-9] Hz \(robot file 13 Hz\))"));
+  EXPECT_EQ(std::count(h.out.begin(), h.out.end(), '\n'), 1);
+  EXPECT_EQ(h.out.back(), '\n');
+  EXPECT_EQ(Slurp(dir / "d3.csv").substr(0, 21), "t_s,command,measured\n");
+}
+
+TEST(Cli, HwStepRejectsBadJointsAndAmplitudes) {
+  const std::string out = " --out " + (test::TempDir("cli_hw_bad") / "x.csv").string();
+  const Outcome joint = RunSclera("hw step --joint elbow --amplitude '1 deg'" + out);
+  EXPECT_EQ(joint.exit_code, 2);
+  EXPECT_THAT(joint.err, HasSubstr("--joint: 'elbow' is not a joint that can be stepped; "
+                                   "expected theta1, theta2, d3 or theta4"));
+  const Outcome unit = RunSclera("hw step --joint d3 --amplitude '1 deg'" + out);
+  EXPECT_EQ(unit.exit_code, 2);
+  EXPECT_THAT(unit.err, HasSubstr("--amplitude: '1 deg' is an angle"));
+  EXPECT_THAT(unit.err, HasSubstr("expected a length"));
+  const Outcome bare = RunSclera("hw step --joint theta2 --amplitude 1" + out);
+  EXPECT_EQ(bare.exit_code, 2);
+  EXPECT_THAT(bare.err, HasSubstr("expected an angle"));
+  const Outcome range = RunSclera("hw step --joint theta1 --amplitude '40 deg'" + out);
+  EXPECT_EQ(range.exit_code, 2);
+  EXPECT_THAT(range.err, HasSubstr("outside its limits [-70, 0] deg"));
+  const Outcome tiny = RunSclera("hw step --joint theta1 --amplitude '0.001 deg'" + out);
+  EXPECT_EQ(tiny.exit_code, 2);
+  EXPECT_THAT(tiny.err, HasSubstr("less than one encoder count"));
+  const Outcome missing = RunSclera("hw step --amplitude '1 deg'" + out);
+  EXPECT_EQ(missing.exit_code, 2);
+  EXPECT_THAT(missing.err, HasSubstr("--joint"));
+}
+
+// A record written as a run writes it (known samples: d3 commanded at 1 mm/s, measured 2 µm
+// behind), read back through the command: its summary, its JSON and its export.
+TEST(Cli, RecordShowAndExportReadARunRecord) {
+  const std::filesystem::path dir = test::TempDir("cli_record");
+  const std::filesystem::path file = dir / "run.sqlite";
+  {
+    RunInfo info;
+    info.task = "data/tasks/subretinal_injection.yaml";
+    info.calibration = "nominal";
+    RunRecorder recorder(file, info);
+    for (int k = 0; k < 1500; ++k) {
+      RecordSample s;
+      s.t = 1e-3 * k;
+      s.command[2] = 1e-3 * s.t;
+      s.measured[2] = s.command[2] - 2e-6;
+      recorder.Push(s);
+    }
+    recorder.PushEvent(1.2, "fault", "tracking error 61 um on d3");
+    recorder.Finish("aborted", "tracking error");
+  }
+  const Outcome show = RunSclera("record show " + file.string());
+  EXPECT_EQ(show.exit_code, 0) << show.err;
+  EXPECT_THAT(show.out, HasSubstr("aborted (tracking error)"));
+  EXPECT_THAT(show.out, HasSubstr("1500 samples over 1.499 s"));
+  EXPECT_THAT(show.out, HasSubstr("integrity ok"));
+  EXPECT_THAT(show.out, HasSubstr("fault  tracking error 61 um on d3"));
+
+  const Outcome json = RunSclera("record show " + file.string() + " --json");
+  ASSERT_EQ(json.exit_code, 0) << json.err;
+  const Json j = Json::parse(json.out);
+  EXPECT_EQ(j["outcome"], "aborted");
+  EXPECT_EQ(j["samples"], 1500);
+  EXPECT_NEAR(j["largest_step_ms"].get<double>(), 1.0, 1e-9);
+  EXPECT_NEAR(j["max_tracking_error"]["d3_mm"].get<double>(), 2e-3, 1e-12);
+  ASSERT_EQ(j["events"].size(), 1u);
+  EXPECT_EQ(j["events"][0]["kind"], "fault");
+
+  const Outcome exported =
+      RunSclera("record export " + file.string() + " --csv " + (dir / "csv").string());
+  EXPECT_EQ(exported.exit_code, 0) << exported.err;
+  std::istringstream csv(Slurp(dir / "csv" / "samples.csv"));
+  std::string header, row;
+  std::getline(csv, header);
+  EXPECT_THAT(header, HasSubstr("d3_cmd_mm,d3_meas_mm"));
+  int rows = 0;
+  while (std::getline(csv, row)) ++rows;
+  EXPECT_EQ(rows, 1500);
+  EXPECT_THAT(Slurp(dir / "csv" / "run.csv"), HasSubstr("outcome,aborted"));
+
+  const Outcome missing = RunSclera("record show " + (dir / "none.sqlite").string());
+  EXPECT_EQ(missing.exit_code, 2);
+  EXPECT_THAT(missing.err, HasSubstr("no such run record"));
+  std::ofstream(dir / "bad.sqlite") << "not a database\n";
+  const Outcome bad = RunSclera("record show " + (dir / "bad.sqlite").string());
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_THAT(bad.err, HasSubstr("bad.sqlite"));
+  const Outcome no_dir = RunSclera("record export " + file.string());
+  EXPECT_EQ(no_dir.exit_code, 2);
+  EXPECT_THAT(no_dir.err, HasSubstr("--csv"));
 }
 
 }  // namespace

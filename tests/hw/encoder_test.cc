@@ -21,6 +21,9 @@ TEST(EncoderModel, CountsAtThePrintedResolutions) {
   EXPECT_EQ(enc.ToCounts(kD3, 1e-3), 3922);
   // θ4: 0.023°/count → 360° is 15652.17 counts.
   EXPECT_EQ(enc.ToCounts(kTheta4, 360 * kDeg), 15652);
+  // The tool drive d5: 0.023°/count at its output shaft, as θ4.
+  EXPECT_EQ(enc.ToCounts(kDriveD5, 360 * kDeg), 15652);
+  EXPECT_DOUBLE_EQ(enc.Quantize(kDriveD5, 0.03 * kDeg), 0.023 * kDeg);
   EXPECT_DOUBLE_EQ(enc.FromCounts(kD3, 4), 4 * 0.255e-6);
   EXPECT_DOUBLE_EQ(enc.FromCounts(kTheta1, -1852), -1852 * 0.0054 * kDeg);
 }

@@ -1,0 +1,72 @@
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <random>
+
+#include <Eigen/Core>
+
+#include "geometry/robot/robot_description.h"
+#include "hw/stage.h"
+
+namespace sclera {
+
+/// Settings of the simulated stage that the robot file does not hold. Units SI.
+struct SimulatedStageOptions {
+  /// Seeds the stage's systematic error (fixed for the seed) and its repeatability noise.
+  std::uint64_t seed = 1;
+  /// Speed of each axis [m/s]. Not in the paper; a moderate speed for a lead-screw stage.
+  double max_speed = 5e-3;
+  /// Exchange period [s] (the control cycle).
+  double cycle_period = 1e-3;
+};
+
+/// An arm's XYZ stage, simulated from its description (paper: accuracy better than 5 µm,
+/// precision 1 µm).
+///
+/// The stage's reading moves toward the setpoint at max_speed per axis and is exact at rest;
+/// its true position differs from the reading by
+///  - a systematic error e(s), fixed per seed and smooth in the reading s: per axis an offset,
+///    a scale error over the travel and a periodic lead-screw error, each drawn within a share
+///    of (accuracy − precision/2)/√3 so that |e| ≤ accuracy − precision/2 everywhere;
+///  - a repeatability error drawn each time the stage comes to rest, uniform in a ball of
+///    diameter `precision`, so that two arrivals at one setpoint lie within `precision`.
+/// Hence |true − setpoint| ≤ accuracy at rest. A setpoint outside [0, travel] (or not finite)
+/// is rejected: the stage stops where it is and reports kSetpointRejected until a valid one.
+///
+/// Deterministic per seed; Exchange() never sleeps, throws or allocates.
+class SimulatedStage final : public XyzStage {
+ public:
+  /// Starts at rest at the stage's home reading.
+  /// @throws std::invalid_argument for non-positive speed or cycle period, or a precision larger
+  ///         than twice the accuracy.
+  SimulatedStage(const StageDescription& stage, const SimulatedStageOptions& options = {});
+
+  [[nodiscard]] BusStatus Exchange(const StageCommand& command,
+                                   StageFeedback* feedback) noexcept override;
+
+  /// Simulation truth: where the stage really is along S [m] (what an external gauge reads).
+  [[nodiscard]] Eigen::Vector3d true_position() const;
+  /// The stage's reading along S [m].
+  [[nodiscard]] const Eigen::Vector3d& reading() const { return reading_; }
+  /// The fixed systematic error at reading s [m] (true − reading without the repeatability).
+  [[nodiscard]] Eigen::Vector3d SystematicError(const Eigen::Vector3d& s) const;
+
+  /// Hook for fault injection: the controller stops the axes and reports kFault (`fault`
+  /// true) or resumes (false).
+  void SetFault(bool fault) { fault_ = fault; }
+
+ private:
+  StageDescription stage_;
+  SimulatedStageOptions options_;
+  std::mt19937_64 rng_;
+  // Systematic error per axis: offset + scale·(s − home)/(travel/2) + lead·sin(2π s/pitch + φ).
+  Eigen::Vector3d offset_, scale_, lead_, pitch_, phase_;
+  Eigen::Vector3d reading_, target_, noise_;
+  double time_ = 0.0;
+  bool moving_ = false;
+  bool rejected_ = false;
+  bool fault_ = false;
+};
+
+}  // namespace sclera
