@@ -12,6 +12,8 @@ add_library(sclera_engine
   cli/parse.cc
   cli/plan_command.cc
   cli/record_commands.cc
+  cli/run_command.cc
+  procedures/procedure_execution.cc
   procedures/procedure_plan.cc
 )
 add_library(sclera::engine ALIAS sclera_engine)

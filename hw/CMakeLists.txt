@@ -4,6 +4,7 @@ add_library(sclera_hw
   cia402.cc
   cycle_pacer.cc
   encoder.cc
+  fault_injection.cc
   identification.cc
   interfaces.cc
   simulated_arm.cc

@@ -25,7 +25,10 @@ std::string JointField(int drive, const char* field) {
 }  // namespace
 
 SimulatedArm::SimulatedArm(const RobotDescription& robot, const SimulatedArmOptions& o)
-    : encoders_(robot), rng_(o.seed) {
+    : encoders_(robot),
+      rng_(o.seed),
+      quick_stop_option_(o.quick_stop_option),
+      coast_deceleration_ratio_(o.coast_deceleration_ratio) {
   if (!(robot.control_rate > 0.0)) {
     throw std::invalid_argument("simulated arm: the robot's control_rate must be positive");
   }
@@ -44,6 +47,9 @@ SimulatedArm::SimulatedArm(const RobotDescription& robot, const SimulatedArmOpti
   }
   if (!(o.backlash_reference_depth > 0.0)) {
     throw std::invalid_argument("simulated arm: the backlash reference depth must be positive");
+  }
+  if (!(o.coast_deceleration_ratio > 0.0) || !std::isfinite(o.coast_deceleration_ratio)) {
+    throw std::invalid_argument("simulated arm: the coast deceleration ratio must be positive");
   }
 
   double slowest = std::numeric_limits<double>::infinity();
@@ -132,10 +138,44 @@ void SimulatedArm::FreezeHeartbeat(int drive, bool frozen) {
   joints_[drive].heartbeat_frozen = frozen;
 }
 
+void SimulatedArm::SetDriveLost(int drive, bool lost) noexcept {
+  Joint& joint = joints_[drive];
+  if (joint.lost && !lost) {
+    // Power returns: the drive boots again and holds where the motor came to rest.
+    joint.drive = Cia402Drive(quick_stop_option_);
+    if (powered_up_) joint.drive.PowerUp();
+    joint.heartbeat = 0;
+    joint.reference = joint.x;
+    joint.limit_active = false;
+  }
+  joint.lost = lost;
+}
+
+void SimulatedArm::SetInputsStale(int drive, bool stale) noexcept { joints_[drive].stale = stale; }
+
+void SimulatedArm::JumpEncoder(int drive, std::int64_t counts) noexcept {
+  joints_[drive].encoder_offset += counts;
+}
+
+void SimulatedArm::SetJammed(int drive, bool jammed) noexcept {
+  Joint& joint = joints_[drive];
+  joint.jammed = jammed;
+  if (jammed) joint.v = 0.0;  // a jam stops the joint dead
+}
+
+void SimulatedArm::BeginLatencySpike(double duration) noexcept {
+  if (!(duration > 0.0)) return;
+  // The exchanges that begin within `duration`; a duration that is a whole number of cycles
+  // (up to rounding) covers exactly that many.
+  const double cycles = std::ceil(std::min(duration / cycle_period_, 1e9) - 1e-9);
+  spike_cycles_ = std::max(spike_cycles_, std::max(1, static_cast<int>(cycles)));
+}
+
 void SimulatedArm::ApplyFrame(const ArmDriveCommand& command) {
   for (int j = 0; j < kNumDrives; ++j) {
     Joint& joint = joints_[j];
     const JointDriveCommand& c = command.drives[j];
+    if (joint.lost) continue;  // the frame passes a drive that is no longer on the bus
     if (!joint.heartbeat_frozen) ++joint.heartbeat;
     if (joint.drive.Apply(c.controlword) == Cia402State::kOperationEnabled) {
       const double target = encoders_.FromCounts(j, c.target_position);
@@ -146,6 +186,23 @@ void SimulatedArm::ApplyFrame(const ArmDriveCommand& command) {
 }
 
 void SimulatedArm::Integrate(Joint* joint) {
+  if (joint->jammed) {
+    joint->v = 0.0;  // blocked: neither the motor nor the link moves
+    const Cia402State state = joint->drive.state();
+    if (state == Cia402State::kQuickStopActive || state == Cia402State::kFaultReactionActive) {
+      joint->drive.MotorStopped();  // a stop ramp ends at once on a motor at rest
+    }
+    return;
+  }
+  if (joint->lost) {
+    // No power: the motor coasts to rest against friction, and friction holds it there.
+    const double dv = coast_deceleration_ratio_ * joint->a_max * dt_;
+    joint->v = std::abs(joint->v) <= dv ? 0.0 : joint->v - std::copysign(dv, joint->v);
+    joint->x += joint->v * dt_;
+    const double half = 0.5 * joint->backlash;
+    joint->link = std::clamp(joint->link, joint->x - half, joint->x + half);
+    return;
+  }
   switch (joint->drive.state()) {
     case Cia402State::kOperationEnabled: {
       double v_command = joint->kp * (joint->reference - joint->x);
@@ -208,11 +265,17 @@ BusStatus SimulatedArm::Exchange(const ArmDriveCommand& command,
     powered_up_ = true;
   }
 
+  // A frame delayed beyond the cycle brings no inputs: the master keeps its process image.
+  const bool timeout = spike_cycles_ > 0;
+  if (timeout) --spike_cycles_;
+  bool any_lost = false;
   for (int j = 0; j < kNumDrives; ++j) {
     const Joint& joint = joints_[j];
-    JointDriveFeedback& f = feedback->drives[j];
+    any_lost = any_lost || joint.lost;
+    if (timeout || joint.lost || joint.stale) continue;
+    JointDriveFeedback& f = reported_.drives[j];
     const double reading = joint.reads_link ? joint.link : joint.x;
-    const std::int64_t counts = encoders_.ToCounts(j, reading);
+    const std::int64_t counts = encoders_.ToCounts(j, reading) + joint.encoder_offset;
     f.position_actual = static_cast<std::int32_t>(
         std::clamp<std::int64_t>(counts, std::numeric_limits<std::int32_t>::min(),
                                  std::numeric_limits<std::int32_t>::max()));
@@ -226,8 +289,10 @@ BusStatus SimulatedArm::Exchange(const ArmDriveCommand& command,
     f.error_code = joint.drive.error_code();
     f.heartbeat = joint.heartbeat;
   }
-  feedback->time = time();
-  return BusStatus::kOk;
+  if (!timeout) reported_.time = time();
+  *feedback = reported_;
+  if (timeout) return BusStatus::kTimeout;
+  return any_lost ? BusStatus::kWorkingCounterMismatch : BusStatus::kOk;
 }
 
 }  // namespace sclera

@@ -45,6 +45,12 @@ struct SimulatedArmOptions {
   /// Joint values at power up (θ1, θ2, d3, θ4, d5) [rad | m]. Motor and link start together.
   std::array<double, kNumDrives> initial_position{};
   QuickStopOption quick_stop_option = QuickStopOption::kStopThenSwitchOnDisabled;
+  /// Deceleration of a drive that lost power (SetDriveLost), as a fraction of its peak
+  /// acceleration. The paper names no holding brakes: an unpowered motor coasts to rest against
+  /// its gearhead's and bearings' friction, taken as a constant deceleration (Coulomb friction).
+  /// Not in the paper; 0.1 lets θ1 at its 30 °/s coast 0.26° in 17 ms, d3 at 15.36 mm/s 0.39 mm
+  /// in 51 ms.
+  double coast_deceleration_ratio = 0.1;
 };
 
 /// How often a joint's loop was clipped by its limits, in integration steps.
@@ -116,11 +122,49 @@ class SimulatedArm final : public ArmDrives {
   /// Simulated time: the end of the last cycle [s].
   [[nodiscard]] double time() const;
 
-  /// Hooks for fault injection. RaiseFault puts the drive through FaultReactionActive into
-  /// Fault with CiA 402 error code `error_code`; FreezeHeartbeat stops (or restarts) the
-  /// drive's heartbeat counter while its frames keep being exchanged.
+  /// Hooks for fault injection (hw/fault_injection.h schedules them). Each acts from the next
+  /// Exchange() on; none allocates, and each can be called between any two cycles.
+  ///
+  /// RaiseFault puts the drive through FaultReactionActive into Fault with CiA 402 error code
+  /// `error_code`.
   void RaiseFault(int drive, std::uint16_t error_code);
+  /// heartbeat_stop: the drive's heartbeat counter stops (`frozen`) or counts again, while its
+  /// frames keep being exchanged and its other inputs refreshed.
   void FreezeHeartbeat(int drive, bool frozen);
+  /// drive_loss: the drive drops off the bus and its power stage loses power (`lost` true).
+  /// Exchange() then returns kWorkingCounterMismatch; the drive's inputs in the feedback stay
+  /// those it last sent (position, statusword, error code, heartbeat: the master's process
+  /// image is not refreshed); it applies no frame; its motor is no longer driven and coasts to
+  /// rest (SimulatedArmOptions::coast_deceleration_ratio). `lost` false: power returns and the
+  /// drive starts as at power up (SwitchOnDisabled, heartbeat from 0, target where it stands).
+  void SetDriveLost(int drive, bool lost) noexcept;
+  /// stale_data: the drive stops refreshing its inputs (`stale` true): Exchange() still returns
+  /// kOk, but the drive's position, statusword, error code and heartbeat repeat the values it
+  /// last sent, while it keeps applying its frames and its motor keeps following them.
+  void SetInputsStale(int drive, bool stale) noexcept;
+  /// encoder_jump: the drive's position reading (0x6064) jumps by `counts` and stays offset
+  /// (added to any earlier jump). The jump lies in the reported position, not in the drive's own
+  /// loop (as a glitch of the reported sensor, like d3's rail sensor outside the loop): the
+  /// joint stays where commanded and the reading is wrong by the jump.
+  void JumpEncoder(int drive, std::int64_t counts) noexcept;
+  /// tracking_error: the joint jams (`jammed` true): motor and link stop dead where they are
+  /// and stay, whatever the target, while the drive stays OperationEnabled and reports a
+  /// reading that no longer follows the command. False: the jam clears and the loop resumes.
+  void SetJammed(int drive, bool jammed) noexcept;
+  /// latency_spike: for the cycles that begin in the next `duration` [s] (at least one), the
+  /// frames come back after the cycle: Exchange() returns kTimeout and leaves the feedback as
+  /// last received (every drive's inputs and the latch time). The drives still get each frame
+  /// within the cycle (the delay is on the way back) and apply it. A spike while one lasts
+  /// extends it to the later end.
+  void BeginLatencySpike(double duration) noexcept;
+
+  /// The faults in effect (simulation truth).
+  [[nodiscard]] bool drive_lost(int drive) const { return joints_[drive].lost; }
+  [[nodiscard]] bool inputs_stale(int drive) const { return joints_[drive].stale; }
+  [[nodiscard]] bool jammed(int drive) const { return joints_[drive].jammed; }
+  [[nodiscard]] std::int64_t encoder_jump(int drive) const { return joints_[drive].encoder_offset; }
+  /// Exchanges still to time out from the latency spike.
+  [[nodiscard]] int latency_spike_cycles() const { return spike_cycles_; }
 
  private:
   struct Joint {
@@ -136,6 +180,10 @@ class SimulatedArm final : public ArmDrives {
     bool limit_active = false;
     bool heartbeat_frozen = false;
     std::uint16_t heartbeat = 0;
+    bool lost = false;                // off the bus, unpowered
+    bool stale = false;               // inputs not refreshed
+    bool jammed = false;              // motor and link blocked
+    std::int64_t encoder_offset = 0;  // [count], added to the reading
     JointSaturation saturation;
   };
   struct Frame {
@@ -160,6 +208,10 @@ class SimulatedArm final : public ArmDrives {
   std::int64_t last_effect_step_ = 0;
   double last_latency_ = 0.0;
   bool powered_up_ = false;
+  QuickStopOption quick_stop_option_;
+  double coast_deceleration_ratio_ = 0.1;
+  int spike_cycles_ = 0;
+  ArmDriveFeedback reported_;  // the inputs the master last received
 };
 
 }  // namespace sclera

@@ -40,6 +40,13 @@ SimulatedStage::SimulatedStage(const StageDescription& stage, const SimulatedSta
   }
   reading_ = target_ = stage.home;
   noise_ = UniformInBall(0.5 * stage.precision, &rng_);
+  reported_.position = reading_;
+}
+
+void SimulatedStage::BeginLatencySpike(double duration) noexcept {
+  if (!(duration > 0.0)) return;
+  const double cycles = std::ceil(std::min(duration / options_.cycle_period, 1e9) - 1e-9);
+  spike_cycles_ = std::max(spike_cycles_, std::max(1, static_cast<int>(cycles)));
 }
 
 Eigen::Vector3d SimulatedStage::SystematicError(const Eigen::Vector3d& s) const {
@@ -81,12 +88,18 @@ BusStatus SimulatedStage::Exchange(const StageCommand& command, StageFeedback* f
     if (reading_ != before && !moving_) noise_ = UniformInBall(0.5 * stage_.precision, &rng_);
   }
   time_ += options_.cycle_period;
-  feedback->position = reading_;
-  feedback->time = time_;
-  feedback->state = fault_      ? StageState::kFault
+  if (spike_cycles_ > 0) {
+    --spike_cycles_;
+    *feedback = reported_;  // the answer comes after the cycle: nothing new this cycle
+    return BusStatus::kTimeout;
+  }
+  reported_.position = reading_;
+  reported_.time = time_;
+  reported_.state = fault_      ? StageState::kFault
                     : rejected_ ? StageState::kSetpointRejected
                     : moving_   ? StageState::kMoving
                                 : StageState::kInPosition;
+  *feedback = reported_;
   return BusStatus::kOk;
 }
 

@@ -52,9 +52,20 @@ class SimulatedStage final : public XyzStage {
   /// The fixed systematic error at reading s [m] (true − reading without the repeatability).
   [[nodiscard]] Eigen::Vector3d SystematicError(const Eigen::Vector3d& s) const;
 
-  /// Hook for fault injection: the controller stops the axes and reports kFault (`fault`
-  /// true) or resumes (false).
-  void SetFault(bool fault) { fault_ = fault; }
+  /// Hooks for fault injection (hw/fault_injection.h schedules them); each acts from the next
+  /// Exchange() on and allocates nothing.
+  ///
+  /// stage_fault: the controller stops the axes where they are and reports kFault (`fault`
+  /// true), ignoring setpoints; false: it resumes.
+  void SetFault(bool fault) noexcept { fault_ = fault; }
+  /// latency_spike: for the cycles that begin in the next `duration` [s] (at least one),
+  /// Exchange() returns kTimeout and leaves the feedback as last received (reading, state,
+  /// time); the controller still gets each setpoint and moves (the delay is on the way back).
+  void BeginLatencySpike(double duration) noexcept;
+
+  [[nodiscard]] bool fault() const { return fault_; }
+  /// Exchanges still to time out from the latency spike.
+  [[nodiscard]] int latency_spike_cycles() const { return spike_cycles_; }
 
  private:
   StageDescription stage_;
@@ -67,6 +78,8 @@ class SimulatedStage final : public XyzStage {
   bool moving_ = false;
   bool rejected_ = false;
   bool fault_ = false;
+  int spike_cycles_ = 0;
+  StageFeedback reported_;  // what the master last received
 };
 
 }  // namespace sclera

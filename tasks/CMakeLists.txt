@@ -2,6 +2,7 @@
 # will join them. Over sclera::geometry only: engine → tasks → geometry.
 add_library(sclera_tasks
   docking.cc
+  faults.cc
   globe.cc
   incision.cc
   lens_extraction.cc

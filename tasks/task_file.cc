@@ -231,6 +231,61 @@ SubretinalInjectionSpec ReadSubretinalInjection(const YamlField& field, double t
   return s;
 }
 
+// One entry of `faults:`; nullopt after a recorded problem.
+std::optional<FaultSpec> ReadFault(const YamlField& field) {
+  if (!field.ExpectMap({"kind", "joint", "at", "magnitude"})) return std::nullopt;
+  bool ok = true;
+  FaultSpec fault;
+  const std::string kind =
+      field.String("kind", {"drive_loss", "heartbeat_stop", "stale_data", "encoder_jump",
+                            "tracking_error", "stage_fault", "latency_spike"});
+  const std::optional<FaultKind> parsed = FaultKindFromString(kind);
+  if (parsed) fault.kind = *parsed;
+  ok = ok && parsed.has_value();
+  const std::string joint = field.String("joint");
+  bool target_ok = false;
+  if (parsed && field.Has("joint")) {
+    const std::optional<std::string> problem =
+        internal::FaultTargetProblem(fault.kind, joint, &fault.target);
+    if (problem) field.Child("joint").Fail(*problem);
+    target_ok = !problem;
+  }
+  ok = ok && target_ok;
+  fault.t = field.Quantity("at", dim::kTime);
+  if (!std::isnan(fault.t) && !(fault.t >= 0.0)) {
+    field.Child("at").Fail("is " + Format(fault.t, 1.0, "s") +
+                           ", expected a time from the start of execution, at least 0 s");
+  }
+  ok = ok && fault.t >= 0.0;
+  if (field.Has("magnitude") && parsed && target_ok) {
+    const std::optional<Dimension> dimension =
+        internal::FaultMagnitudeDimension(fault.kind, fault.target);
+    if (!dimension) {
+      field.Child("magnitude").Fail(kind + " takes no magnitude");
+      ok = false;
+    } else {
+      fault.magnitude = field.Quantity("magnitude", *dimension);
+      if (std::isnan(*fault.magnitude)) {
+        ok = false;
+      } else if (const std::optional<std::string> problem =
+                     internal::FaultMagnitudeProblem(fault.kind, fault.target, *fault.magnitude)) {
+        field.Child("magnitude").Fail(*problem);
+        ok = false;
+      }
+    }
+  }
+  if (!ok) return std::nullopt;
+  return fault;
+}
+
+std::vector<FaultSpec> ReadFaults(const YamlField& field) {
+  std::vector<FaultSpec> faults;
+  for (const YamlField& entry : field.Elements()) {
+    if (std::optional<FaultSpec> fault = ReadFault(entry)) faults.push_back(*fault);
+  }
+  return faults;
+}
+
 TaskSpec Read(const YamlReader& reader, const std::filesystem::path& folder,
               std::span<const std::string> planner_names) {
   TaskSpec task;
@@ -247,7 +302,7 @@ TaskSpec Read(const YamlReader& reader, const std::filesystem::path& folder,
   const std::string params = lens ? "lens_extraction" : "subretinal_injection";
   if (known) {
     (void)root.ExpectMap({"procedure", "eye", "robot", "arm", "calibration", "tool", "incision",
-                          "margins", "speeds", "planner", params});
+                          "margins", "speeds", "planner", params, "faults"});
   }
 
   // The referenced files: each must exist and fit the task.
@@ -328,6 +383,7 @@ TaskSpec Read(const YamlReader& reader, const std::filesystem::path& folder,
       task.subretinal_injection = ReadSubretinalInjection(p, tool_travel);
     }
   }
+  if (root.Has("faults")) task.faults = ReadFaults(root.Child("faults"));
   reader.ThrowIfErrors();
   return task;
 }

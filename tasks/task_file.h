@@ -7,10 +7,12 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include <Eigen/Core>
 
 #include "geometry/anatomy/tissue.h"
+#include "tasks/faults.h"
 
 namespace sclera {
 
@@ -94,6 +96,9 @@ struct TaskSpec {
   PlannerSpec planner;
   std::optional<LensExtractionSpec> lens_extraction;
   std::optional<SubretinalInjectionSpec> subretinal_injection;
+  /// Faults for the simulated robot to inject, in file order (the optional `faults:` list;
+  /// empty: none).
+  std::vector<FaultSpec> faults;
 };
 
 /// Each procedure's margins where a task file gives none [m] (indexed by Tissue). Lens

@@ -28,13 +28,14 @@ sclera_test(oct_tests
   LIBS sclera::geometry)
 
 sclera_test(hw_tests
-  SOURCES hw/cia402_test.cc hw/encoder_test.cc hw/identification_test.cc
-    hw/no_allocation_test.cc hw/simulated_arm_test.cc hw/simulated_stage_test.cc
+  SOURCES hw/cia402_test.cc hw/encoder_test.cc hw/fault_injection_test.cc
+    hw/identification_test.cc hw/no_allocation_test.cc hw/simulated_arm_test.cc
+    hw/simulated_stage_test.cc
   LIBS sclera::hw)
 
 sclera_test(engine_tests
   SOURCES engine/cli_test.cc
-  LIBS sclera::engine)
+  LIBS sclera::engine GTest::gmock)
 add_dependencies(engine_tests sclera)
 
 include(${CMAKE_CURRENT_SOURCE_DIR}/oct_io.cmake OPTIONAL)
@@ -47,8 +48,9 @@ include(${CMAKE_CURRENT_SOURCE_DIR}/calibration.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/planning.cmake OPTIONAL)
 
 sclera_test(tasks_tests
-  SOURCES tasks/docking_test.cc tasks/globe_test.cc tasks/incision_test.cc tasks/lens_extraction_test.cc
-    tasks/subretinal_injection_test.cc tasks/task_file_test.cc support/synthetic_scan.cc
+  SOURCES tasks/docking_test.cc tasks/faults_test.cc tasks/globe_test.cc tasks/incision_test.cc
+    tasks/lens_extraction_test.cc tasks/subretinal_injection_test.cc tasks/task_file_test.cc
+    support/synthetic_scan.cc
   LIBS sclera::tasks)
 include(${CMAKE_CURRENT_SOURCE_DIR}/procedures.cmake OPTIONAL)
 include(${CMAKE_CURRENT_SOURCE_DIR}/execution.cmake OPTIONAL)

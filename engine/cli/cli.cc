@@ -12,6 +12,7 @@
 #include "engine/cli/parse.h"
 #include "engine/cli/plan_command.h"
 #include "engine/cli/record_commands.h"
+#include "engine/cli/run_command.h"
 #include "geometry/io/yaml_reader.h"
 #include "geometry/oct/nrrd.h"
 
@@ -211,6 +212,22 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
   plan_cmd->add_option("--out", plan.out, "Output folder")->required();
   plan_cmd->add_flag("--json", plan.json, "Machine-readable output (the report)");
 
+  RunCliOptions run;
+  CLI::App* run_cmd = app.add_subcommand(
+      "run",
+      "Plan a task, execute it on the (simulated) robot at 1 kHz with the safety monitor, record "
+      "it");
+  run_cmd->add_option("task", run.task, "The task file (YAML)")->required();
+  run_cmd->add_option("--eye", run.eye, "A recorded-eye folder instead of the task's eye");
+  run_cmd->add_option("--hw", run.hw, "Hardware: sim (the simulated robot; default)");
+  run_cmd->add_option("--pace", run.pace, "realtime (default) or fast (as fast as possible)");
+  run_cmd->add_option("--inject", run.inject,
+                      "A fault KIND:JOINT@TIME_S[:MAGNITUDE], e.g. heartbeat_stop:d3@2.5 "
+                      "(repeatable)");
+  run_cmd->add_option("--seed", run.seed, "Seed of the simulated robot (default 1)");
+  run_cmd->add_option("--out", run.out, "Output folder (a new run record)")->required();
+  run_cmd->add_flag("--json", run.json, "Machine-readable output");
+
   CLI::App* hw_cmd = app.add_subcommand("hw", "Hardware layer: the simulated robot's drives");
   hw_cmd->require_subcommand(1);
   HwStepCliOptions hw_step;
@@ -273,6 +290,7 @@ int RunCli(const std::vector<std::string>& args, std::ostream& out, std::ostream
     if (calibrate_cmd->parsed()) return RunCalibrate(calibrate, out);
     if (query_cmd->parsed()) return RunAnatomyQuery(anatomy_query, out, err);
     if (plan_cmd->parsed()) return RunPlan(plan, out, err);
+    if (run_cmd->parsed()) return RunRun(run, out, err);
     if (hw_step_cmd->parsed()) return RunHwStep(hw_step, out);
     if (record_show_cmd->parsed()) return RunRecordShow(record_show, out);
     if (record_export_cmd->parsed()) return RunRecordExport(record_export, out);

@@ -14,6 +14,7 @@ enum ExitCode : int {
   kExitUnreachable = 3,   ///< the target cannot be reached within the joint limits
   kExitNotConverged = 4,  ///< a solver stopped before an answer
   kExitNotPlanned = 5,    ///< a procedure has no valid plan, or its plan misses its criteria
+  kExitAborted = 6,       ///< a run was aborted: a fault, or the operator
 };
 
 /// Runs `sclera` with `args` (without the program name), writing results to `out` and

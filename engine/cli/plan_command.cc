@@ -14,19 +14,24 @@
 
 namespace sclera::cli {
 
+void CheckEyeAndMakeOutput(const std::string& eye, const std::string& out) {
+  if (out.empty()) throw UsageError("--out: an output folder is needed");
+  if (!eye.empty() && !std::filesystem::exists(eye)) {
+    throw UsageError(fmt::format("--eye: {}: no such recorded eye", eye));
+  }
+  std::error_code made;
+  std::filesystem::create_directories(out, made);
+  if (made || !std::filesystem::is_directory(out)) {
+    throw UsageError(fmt::format("--out: {}: cannot make this folder{}", out,
+                                 made ? " (" + made.message() + ")" : ""));
+  }
+}
+
 int RunPlan(const PlanCliOptions& o, std::ostream& out, std::ostream& err) {
   if (o.out.empty()) throw UsageError("--out: an output folder is needed");
   // The task is read (and every problem in it reported) before anything is made.
   const TaskSpec task = LoadTaskFile(o.task, PlannerNames());
-  if (!o.eye.empty() && !std::filesystem::exists(o.eye)) {
-    throw UsageError(fmt::format("--eye: {}: no such recorded eye", o.eye));
-  }
-  std::error_code made;
-  std::filesystem::create_directories(o.out, made);
-  if (made || !std::filesystem::is_directory(o.out)) {
-    throw UsageError(fmt::format("--out: {}: cannot make this folder{}", o.out,
-                                 made ? " (" + made.message() + ")" : ""));
-  }
+  CheckEyeAndMakeOutput(o.eye, o.out);
   DryRunOptions options;
   if (!o.eye.empty()) options.eye = o.eye;
   options.progress = [&err](std::string_view step, double fraction) {

@@ -13,6 +13,11 @@ struct PlanCliOptions {
   bool json = false;
 };
 
+/// The checks `sclera plan` and `sclera run` make before anything is planned: `eye` (when given)
+/// exists, and the folder `out` exists or is made.
+/// @throws UsageError naming the option and the value.
+void CheckEyeAndMakeOutput(const std::string& eye, const std::string& out);
+
 /// The dry run of a task file (README "Dry run"): plans every phase on the recorded eye and
 /// writes the trajectory, the report, pictures and the anatomy's `.bt` into `out`. Progress on
 /// `err`; on `out` a summary, or with `json` the report. Exit 0 when planned and every success

@@ -255,6 +255,10 @@ bool RunRecorder::Push(const RecordSample& sample) noexcept {
   return false;
 }
 
+void RunRecorder::PushWaiting(const RecordSample& sample) noexcept {
+  while (!queues_->samples.push(sample)) std::this_thread::yield();
+}
+
 bool RunRecorder::PushEvent(double t, std::string_view kind, std::string_view detail) noexcept {
   EventSlot e;
   e.t = t;

@@ -108,6 +108,9 @@ class RunRecorder {
 
   /// From the control loop: false (and counted) when the queue is full. Wait-free.
   bool Push(const RecordSample& sample) noexcept;
+  /// From a loop that is not paced in real time (a simulation run as fast as possible): waits
+  /// while the queue is full, so that nothing is dropped however fast the loop runs.
+  void PushWaiting(const RecordSample& sample) noexcept;
   /// From the control loop: `kind` and `detail` are cut to 31 and 223 characters. Wait-free.
   bool PushEvent(double t, std::string_view kind, std::string_view detail) noexcept;
   /// Drains the queues, writes the run's end and commits; joins the writer. Idempotent.

@@ -1,9 +1,12 @@
 // The `sclera` command's contract: JSON keys, exit codes and one-line error messages, checked
 // by running the built binary as a user would.
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <csignal>
 #include <fstream>
 #include <iomanip>
 #include <map>
@@ -12,6 +15,7 @@
 #include <set>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -1019,6 +1023,147 @@ TEST(Cli, RecordShowAndExportReadARunRecord) {
   const Outcome no_dir = RunSclera("record export " + file.string());
   EXPECT_EQ(no_dir.exit_code, 2);
   EXPECT_THAT(no_dir.err, HasSubstr("--csv"));
+}
+
+// The README's main job: the shipped subretinal task planned and run on the simulated robot, as
+// fast as it goes; then with faults; then killed with SIGKILL in the middle of a real-time run.
+TEST(Cli, RunExecutesTheShippedSubretinalTaskOnTheSimulatedRobot) {
+  const std::filesystem::path dir = test::TempDir("cli_run");
+  const std::string task = (test::DataDir() / "tasks" / "subretinal_injection.yaml").string();
+  const Outcome run =
+      RunSclera("run " + task + " --pace fast --json --out " + (dir / "ok").string());
+  ASSERT_EQ(run.exit_code, 0) << run.err;
+  const Json j = Json::parse(run.out);
+  EXPECT_EQ(j["status"], "completed");
+  EXPECT_EQ(j["record"], "run.sqlite");
+  EXPECT_TRUE(j["reason"].is_null());
+  EXPECT_LE(j["max_tracking_error_um"].get<double>(), 50.0);
+  EXPECT_TRUE(j["faults"].empty());
+  EXPECT_NEAR(j["duration_s"].get<double>(), j["planned_duration_s"].get<double>(), 0.5);
+  EXPECT_THAT(run.err, HasSubstr("executing"));
+  const RunRecordSummary record = ReadRunRecord(dir / "ok" / "run.sqlite");
+  EXPECT_EQ(record.integrity, "ok");
+  EXPECT_EQ(record.run.outcome, "completed");
+  EXPECT_EQ(record.samples, j["cycles"].get<std::int64_t>());
+  EXPECT_NEAR(record.largest_step, 1e-3, 1e-9);
+  for (const char* f :
+       {"joints.png", "tip_error.png", "run.json", "trajectory.csv", "report.json"}) {
+    EXPECT_TRUE(std::filesystem::exists(dir / "ok" / f)) << f;
+  }
+
+  const Outcome faulty =
+      RunSclera("run " + task + " --pace fast --json --inject encoder_jump:theta1@30 --out " +
+                (dir / "fault").string());
+  EXPECT_EQ(faulty.exit_code, 6) << faulty.err;
+  const Json f = Json::parse(faulty.out);
+  EXPECT_EQ(f["status"], "aborted");
+  ASSERT_EQ(f["faults"].size(), 1u);
+  EXPECT_EQ(f["faults"][0]["kind"], "encoder_jump");
+  EXPECT_EQ(f["faults"][0]["joint"], "theta1");
+  EXPECT_LE(f["faults"][0]["detected_after_ms"].get<double>(), 3.0);
+  EXPECT_THAT(f["faults"][0]["reaction"].get<std::string>(), HasSubstr("retracted"));
+  EXPECT_TRUE(f["retracted"].get<bool>());
+  EXPECT_TRUE(f["undetected_faults"].empty());
+
+  // Bad options and values, each its own message and exit 2.
+  const std::string out = " --out " + (dir / "bad").string();
+  const Outcome inject = RunSclera("run " + task + " --inject heartbeat_stop:elbow@1" + out);
+  EXPECT_EQ(inject.exit_code, 2);
+  EXPECT_THAT(inject.err, HasSubstr("'elbow' is not a joint"));
+  const Outcome hw = RunSclera("run " + task + " --hw ethercat" + out);
+  EXPECT_EQ(hw.exit_code, 2);
+  EXPECT_THAT(hw.err, HasSubstr("--hw: 'ethercat'"));
+  const Outcome pace = RunSclera("run " + task + " --pace slow" + out);
+  EXPECT_EQ(pace.exit_code, 2);
+  EXPECT_THAT(pace.err, HasSubstr("expected realtime or fast"));
+  const Outcome again = RunSclera("run " + task + " --pace fast --out " + (dir / "ok").string());
+  EXPECT_EQ(again.exit_code, 2);
+  EXPECT_THAT(again.err, HasSubstr("never overwritten"));
+}
+
+// Starts `sclera run` of the shipped subretinal task in real time as a child process, its
+// output in `out_dir`, its standard output into `stdout_file`; then waits until its record
+// holds `samples` samples (planning comes first). Returns the child, or -1 when the run did
+// not get going within 30 s.
+pid_t StartRealTimeRun(const std::filesystem::path& out_dir,
+                       const std::filesystem::path& stdout_file, std::int64_t samples,
+                       std::int64_t* seen) {
+  const std::string task = (test::DataDir() / "tasks" / "subretinal_injection.yaml").string();
+  const pid_t child = ::fork();
+  if (child < 0) return -1;
+  if (child == 0) {
+    ::freopen(stdout_file.c_str(), "w", stdout);
+    ::freopen("/dev/null", "w", stderr);
+    ::execl(SCLERA_BINARY, SCLERA_BINARY, "run", task.c_str(), "--json", "--out", out_dir.c_str(),
+            static_cast<char*>(nullptr));
+    ::_exit(127);
+  }
+  const std::filesystem::path file = out_dir / "run.sqlite";
+  *seen = 0;
+  for (int i = 0; i < 300 && *seen < samples; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    if (!std::filesystem::exists(file)) continue;
+    try {
+      *seen = ReadRunRecord(file).samples;
+    } catch (const std::exception&) {
+      // created but not yet written: try again
+    }
+  }
+  return child;
+}
+
+TEST(Cli, ARunKilledWithSigkillLeavesASoundRecord) {
+  const std::filesystem::path dir = test::TempDir("cli_run_kill");
+  const std::filesystem::path file = dir / "run" / "run.sqlite";
+  std::int64_t seen = 0;
+  const pid_t child = StartRealTimeRun(dir / "run", "/dev/null", 1500, &seen);
+  ASSERT_GE(child, 0);
+  ASSERT_EQ(::kill(child, SIGKILL), 0);
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  ASSERT_TRUE(WIFSIGNALED(status));
+  ASSERT_GE(seen, 1500) << "the run did not get going";
+  const RunRecordSummary r = ReadRunRecord(file);
+  EXPECT_EQ(r.integrity, "ok");
+  EXPECT_EQ(r.run.outcome, "running");  // it never ended
+  EXPECT_GE(r.samples, seen);           // every batch committed before the kill is there
+  EXPECT_NEAR(r.first_t, 0.0, 1e-12);
+  EXPECT_NEAR(r.largest_step, 1e-3, 1e-9);  // no gap
+  EXPECT_NEAR(r.last_t - r.first_t, 1e-3 * static_cast<double>(r.samples - 1), 1e-9);
+  const Outcome show = RunSclera("record show " + file.string() + " --json");
+  EXPECT_EQ(show.exit_code, 0);
+}
+
+// The operator's signals reach a real-time run: SIGUSR1 pauses it, SIGUSR2 resumes it, SIGTERM
+// aborts it, which stops and retracts along the tool axis (exit 6, the abort in run.json and the
+// pause and resume among the record's events).
+TEST(Cli, TheOperatorPausesResumesAndAbortsARunBySignals) {
+  const std::filesystem::path dir = test::TempDir("cli_run_signals");
+  const std::filesystem::path file = dir / "run" / "run.sqlite";
+  std::int64_t seen = 0;
+  const pid_t child = StartRealTimeRun(dir / "run", dir / "out.json", 500, &seen);
+  ASSERT_GE(child, 0);
+  ASSERT_GE(seen, 500) << "the run did not get going";
+  ASSERT_EQ(::kill(child, SIGUSR1), 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));
+  ASSERT_EQ(::kill(child, SIGUSR2), 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(400));
+  ASSERT_EQ(::kill(child, SIGTERM), 0);
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 6);
+  const Json j = Json::parse(Slurp(dir / "out.json"));
+  EXPECT_EQ(j["status"], "aborted");
+  ASSERT_EQ(j["faults"].size(), 1u);
+  EXPECT_EQ(j["faults"][0]["kind"], "operator_abort");
+  EXPECT_TRUE(j["retracted"].get<bool>());
+  const RunRecordSummary r = ReadRunRecord(file);
+  EXPECT_EQ(r.integrity, "ok");
+  EXPECT_EQ(r.run.outcome, "aborted");
+  std::vector<std::string> kinds;
+  for (const RecordEvent& e : r.events) kinds.push_back(e.kind);
+  EXPECT_THAT(kinds, ::testing::IsSupersetOf({"pause", "resume", "fault", "stop", "retracted"}));
 }
 
 }  // namespace

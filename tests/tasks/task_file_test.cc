@@ -1,5 +1,6 @@
 #include "tasks/task_file.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <iterator>
@@ -203,6 +204,103 @@ TEST(TaskFile, EveryProblemIsReportedAtOnceInFileOrder) {
   EXPECT_TRUE(
       std::regex_search(problems[2], std::regex(R"(subretinal_injection\.stpe: unknown field)")))
       << problems[2];
+}
+
+TEST(TaskFile, TheShippedTasksInjectNoFault) {
+  EXPECT_TRUE(LoadTaskFile(kTasks / "subretinal_injection.yaml").faults.empty());
+  EXPECT_TRUE(LoadTaskFile(kTasks / "lens_extraction.yaml").faults.empty());
+}
+
+TEST(TaskFile, ReadsTheFaultsToInject) {
+  const TaskSpec t = ParseTaskFile(Read(kTasks / "subretinal_injection.yaml") +
+                                       "faults:\n"
+                                       "  - {kind: drive_loss, joint: theta2, at: 2.5 s}\n"
+                                       "  - kind: encoder_jump\n"
+                                       "    joint: d3\n"
+                                       "    at: 1500 ms\n"
+                                       "    magnitude: 0.05 mm\n"
+                                       "  - {kind: encoder_jump, joint: theta1, at: 0 s, "
+                                       "magnitude: -2 deg}\n"
+                                       "  - {kind: latency_spike, joint: bus, at: 2 s, magnitude: "
+                                       "8 ms}\n"
+                                       "  - {kind: latency_spike, joint: bus, at: 2 s}\n"
+                                       "  - {kind: stage_fault, joint: stage, at: 3 s}\n"
+                                       "  - {kind: heartbeat_stop, joint: d5, at: 1 min}\n",
+                                   "faults.yaml", kTasks);
+  ASSERT_EQ(t.faults.size(), 7u);  // in file order, not sorted
+  EXPECT_EQ(t.faults[0], (FaultSpec{FaultKind::kDriveLoss, 1, 2.5, std::nullopt}));
+  EXPECT_EQ(t.faults[1].kind, FaultKind::kEncoderJump);
+  EXPECT_EQ(t.faults[1].target, 2);
+  EXPECT_DOUBLE_EQ(t.faults[1].t, 1.5);
+  ASSERT_TRUE(t.faults[1].magnitude.has_value());
+  EXPECT_DOUBLE_EQ(*t.faults[1].magnitude, 0.05 * kMm);
+  EXPECT_EQ(t.faults[2].target, 0);
+  EXPECT_DOUBLE_EQ(*t.faults[2].magnitude, -2 * kDeg);
+  EXPECT_EQ(t.faults[3].target, FaultSpec::kBusTarget);
+  EXPECT_DOUBLE_EQ(*t.faults[3].magnitude, 8e-3);
+  EXPECT_FALSE(t.faults[4].magnitude.has_value());  // the simulator's default
+  EXPECT_EQ(t.faults[5],
+            (FaultSpec{FaultKind::kStageFault, FaultSpec::kStageTarget, 3.0, std::nullopt}));
+  EXPECT_EQ(t.faults[6], (FaultSpec{FaultKind::kHeartbeatStop, 4, 60.0, std::nullopt}));
+  // An empty list is no fault.
+  EXPECT_TRUE(ParseTaskFile(Read(kTasks / "subretinal_injection.yaml") + "faults: []\n",
+                            "faults.yaml", kTasks)
+                  .faults.empty());
+}
+
+TEST(TaskFile, EachBadFaultIsNamedAtItsLineAndColumn) {
+  const std::string base = Read(kTasks / "subretinal_injection.yaml");
+  ASSERT_EQ(base.back(), '\n');
+  const int first = static_cast<int>(std::count(base.begin(), base.end(), '\n')) + 2;
+  // Each line, the text the problem points at (its column is where that text starts), and
+  // what the problem says.
+  struct Bad {
+    std::string line, at, problem;
+  };
+  const std::vector<Bad> bad = {
+      {"  - {kind: drive_loss, joint: elbow, at: 1 s}", "elbow",
+       R"(faults\[0\]\.joint: 'elbow' is not a joint; expected theta1, theta2, d3, theta4 or d5$)"},
+      {"  - {kind: stage_fault, joint: d3, at: 1 s}", "d3",
+       R"(faults\[1\]\.joint: 'd3' is not the stage; stage_fault acts on the XYZ stage: )"
+       R"(expected stage$)"},
+      {"  - {kind: latency_spike, joint: theta1, at: 1 s}", "theta1",
+       R"(faults\[2\]\.joint: 'theta1' is not the bus)"},
+      {"  - {kind: heartbeat_stop, joint: theta1, at: -1 s}", "-1 s",
+       R"(faults\[3\]\.at: is -1 s, expected a time from the start of execution, at least 0 s$)"},
+      {"  - {kind: heartbeat_stop, joint: theta1, at: 2}", "2}",
+       R"(faults\[4\]\.at: .*expected a time \(s, ms, us, min\))"},
+      {"  - {kind: encoder_jump, joint: d3, at: 1 s, magnitude: 5 deg}", "5 deg",
+       R"(faults\[5\]\.magnitude: .*is an angle .*expected a length \(m, mm, um, nm\)$)"},
+      {"  - {kind: encoder_jump, joint: theta2, at: 1 s, magnitude: 0 deg}", "0 deg",
+       R"(faults\[6\]\.magnitude: is 0 deg, expected a nonzero jump of at most 360 deg )"
+       R"(either way$)"},
+      {"  - {kind: drive_loss, joint: theta1, at: 1 s, magnitude: 1 mm}", "1 mm",
+       R"(faults\[7\]\.magnitude: drive_loss takes no magnitude$)"},
+      {"  - {kind: latency_spike, joint: bus, at: 1 s, magnitude: 20 s}", "20 s",
+       R"(faults\[8\]\.magnitude: is 20000 ms, expected a duration above 0 and at most 10 s$)"},
+      {"  - {kind: jam, joint: theta1, at: 1 s}", "jam",
+       R"(faults\[9\]\.kind: 'jam' is not one of: drive_loss, heartbeat_stop, stale_data, )"
+       R"(encoder_jump, tracking_error, stage_fault, latency_spike$)"},
+      {"  - {kind: drive_loss, joint: theta1, at: 1 s, when: 2 s}", "when",
+       R"(faults\[10\]\.when: unknown field \(expected one of: kind, joint, at, magnitude\)$)"},
+      {"  - drive_loss:theta1@1", "drive_loss:", R"(faults\[11\]: expected a map of fields$)"},
+  };
+  std::string text = base + "faults:\n";
+  for (const Bad& b : bad) text += b.line + "\n";
+  const std::vector<std::string> problems = Problems(text);
+  ASSERT_EQ(problems.size(), bad.size());
+  for (std::size_t i = 0; i < bad.size(); ++i) {
+    const std::string where = "^bad\\.yaml:" + std::to_string(first + static_cast<int>(i)) + ":" +
+                              std::to_string(bad[i].line.find(bad[i].at) + 1) + ": ";
+    EXPECT_TRUE(std::regex_search(problems[i], std::regex(where + bad[i].problem)))
+        << problems[i] << "\nexpected " << where << bad[i].problem;
+  }
+  // A missing field, and a section that is not a list.
+  ExpectOne(base + "faults:\n  - {kind: tracking_error, at: 1 s}\n",
+            R"(^bad\.yaml:\d+:\d+: faults\[0\]\.joint: missing field)");
+  ExpectOne(base + "faults: {kind: drive_loss, joint: theta1, at: 1 s}\n",
+            R"(^bad\.yaml:\d+:\d+: faults: expected a list$)");
+  ExpectOne(base + "faults:\n", R"(faults: expected a list$)");
 }
 
 TEST(TaskFile, NotValidYamlIsNamedAtItsLine) {
