@@ -38,7 +38,7 @@ SimulatedStage::SimulatedStage(const StageDescription& stage, const SimulatedSta
     pitch_[i] = (0.5 + 1.5 * unit(rng_)) * 1e-3;  // a lead screw's period, 0.5–2 mm
     phase_[i] = 2.0 * std::numbers::pi * unit(rng_);
   }
-  reading_ = target_ = stage.home;
+  reading_ = target_ = options.initial.value_or(stage.home);
   noise_ = UniformInBall(0.5 * stage.precision, &rng_);
   reported_.position = reading_;
 }

@@ -2,6 +2,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <random>
 
 #include <Eigen/Core>
@@ -19,6 +20,8 @@ struct SimulatedStageOptions {
   double max_speed = 5e-3;
   /// Exchange period [s] (the control cycle).
   double cycle_period = 1e-3;
+  /// The reading at power up, at rest (the stage docked before the run) [m]; none: home.
+  std::optional<Eigen::Vector3d> initial = std::nullopt;
 };
 
 /// An arm's XYZ stage, simulated from its description (paper: accuracy better than 5 µm,
@@ -37,13 +40,14 @@ struct SimulatedStageOptions {
 /// Deterministic per seed; Exchange() never sleeps, throws or allocates.
 class SimulatedStage final : public XyzStage {
  public:
-  /// Starts at rest at the stage's home reading.
+  /// Starts at rest at the stage's home reading, or at `options.initial`.
   /// @throws std::invalid_argument for non-positive speed or cycle period, or a precision larger
   ///         than twice the accuracy.
   SimulatedStage(const StageDescription& stage, const SimulatedStageOptions& options = {});
 
   [[nodiscard]] BusStatus Exchange(const StageCommand& command,
                                    StageFeedback* feedback) noexcept override;
+  [[nodiscard]] StageFeedback Reading() const noexcept override { return reported_; }
 
   /// Simulation truth: where the stage really is along S [m] (what an external gauge reads).
   [[nodiscard]] Eigen::Vector3d true_position() const;

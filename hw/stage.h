@@ -43,6 +43,9 @@ class XyzStage {
   /// Sends `command` and fills `feedback` with the latest reading.
   [[nodiscard]] virtual BusStatus Exchange(const StageCommand& command,
                                            StageFeedback* feedback) noexcept = 0;
+  /// The latest feedback received, without sending a setpoint: what a master looks at before
+  /// it commands anything (a real backend: the inputs of the last frame).
+  [[nodiscard]] virtual StageFeedback Reading() const noexcept = 0;
 };
 
 }  // namespace sclera

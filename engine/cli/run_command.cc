@@ -205,6 +205,7 @@ int RunRun(const RunCliOptions& o, std::ostream& out, std::ostream& err) {
   SimulatedArm drives(plan->robot, arm_options);
   SimulatedStageOptions stage_options;
   stage_options.seed = o.seed;
+  stage_options.initial = execution.stage_reading;  // docked before the run, as planned
   SimulatedStage stage(plan->arm->arm().stage, stage_options);
   FaultSchedule schedule(faults);
 

@@ -205,11 +205,8 @@ ExecutionResult Executor::Run(const ExecutionPlan& plan, RunRecorder* recorder) 
       }
       if (!enabled) (void)drives_->Exchange(command, &feedback);
     }
-    if (stage_ != nullptr) {
-      stage_command.setpoint =
-          stage_dofs ? Eigen::Vector3d(s.q.col(0).tail<3>()) : plan.stage_reading;
-      (void)stage_->Exchange(stage_command, &stage_feedback);
-    }
+    // The stage is only looked at: it receives a setpoint once the start is checked.
+    if (stage_ != nullptr) stage_feedback = stage_->Reading();
     if (!enabled) {
       for (int d = 0; d < kNumDrives; ++d) {
         const Cia402State st = StateFromStatusword(feedback.drives[d].statusword);
@@ -240,6 +237,13 @@ ExecutionResult Executor::Run(const ExecutionPlan& plan, RunRecorder* recorder) 
         result.reason = fmt::format(
             "the arm stands {:.3f} mm (at the tip) from the plan's start; nothing was moved",
             off * 1e3);
+        return;
+      }
+      // The stage too: moving it with the tool in the wound would drag the wound.
+      const double stage_off = stage_ != nullptr ? (stage_feedback.position - stage0).norm() : 0.0;
+      if (stage_off > options_.tip_tracking_bound) {
+        result.reason = fmt::format(
+            "the stage stands {:.3f} mm from the plan's start; nothing was moved", stage_off * 1e3);
         return;
       }
     }
@@ -523,6 +527,12 @@ ExecutionResult Executor::Run(const ExecutionPlan& plan, RunRecorder* recorder) 
         Format(&text, "d3 does not follow the retraction ({:.1f} um off)",
                std::abs(q_meas[kD3] - reference[kD3].x) * 1e6);
         fault(t, "tracking_error", kDriveD3, "");
+      }
+      if (stage_ != nullptr && ok && !faulted &&
+          (stage_read - stage_cmd).norm() > options_.tip_tracking_bound) {
+        Format(&text, "the stage stands {:.1f} um from its setpoint",
+               (stage_read - stage_cmd).norm() * 1e6);
+        fault(t, "tracking_error", -1, "stage");
       }
       if (stage_ != nullptr && stage_feedback.state == StageState::kFault && !faulted) {
         Format(&text, "the stage reports a fault");

@@ -237,6 +237,16 @@ TEST(Executor, RefusesToMoveAnArmThatIsNotWhereThePlanBegins) {
   EXPECT_THAT(r.reason, ::testing::MatchesRegex("the arm stands 1\\.000 mm .* from the plan's "
                                                 "start; nothing was moved"));
   EXPECT_NEAR(drives.link_position(2), b.start[2] + 1 * kMm, 1e-6);
+
+  // Nor one whose stage is not where the plan holds it (moving it would drag the wound).
+  auto at_start = b.Drives();
+  SimulatedStage stage(b.robot.arms.front().stage);  // at home
+  ExecutionPlan elsewhere = b.Plan();
+  elsewhere.stage_reading += Eigen::Vector3d(1 * kMm, 0, 0);
+  Executor staged(b.robot, b.arm, at_start.get(), &stage, Fast());
+  const ExecutionResult s = staged.Run(elsewhere, nullptr);
+  EXPECT_FALSE(s.completed);
+  EXPECT_THAT(s.reason, ::testing::HasSubstr("the stage stands 1.000 mm from the plan's start"));
 }
 
 // Five seeds of the bus' jitter: no false fault, the tip within its bound.

@@ -11,10 +11,13 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include "engine/procedures/procedure_execution.h"
 #include "geometry/calibration/calibrate.h"
 #include "geometry/kinematics/calibrated_arm.h"
 #include "geometry/oct/eye_phantom.h"
 #include "geometry/oct/recorded_eye.h"
+#include "hw/simulated_arm.h"
+#include "hw/simulated_stage.h"
 #include "tests/support/test_data.h"
 
 namespace sclera {
@@ -224,6 +227,43 @@ TEST(Subretinal, PlansWithACalibratedArmAndTheStage) {
   }
   ASSERT_TRUE(plan->subretinal_criteria.has_value());
   EXPECT_TRUE(plan->subretinal_criteria->Met());
+
+  // Executed on the simulated robot, the stage docked where the plan begins and moved as it
+  // plans: completed, the tip within its bound, every measured sample's tool line within the
+  // RCM bound of the incision (the calibrated model, the stage as read).
+  const ExecutionPlan execution = ExecutionPlanOf(*plan);
+  ASSERT_EQ(execution.samples.q.rows(), kArmDofs + kStageDofs);
+  SimulatedArmOptions ao;
+  for (int d = 0; d < kArmDofs; ++d) {
+    ao.initial_position[static_cast<std::size_t>(d)] = execution.samples.q(d, 0);
+  }
+  ao.initial_position[kDriveD5] = execution.d5.front() / kDefaultD5Lead;
+  SimulatedArm drives(plan->robot, ao);
+  SimulatedStageOptions so_stage;
+  so_stage.initial = execution.stage_reading;
+  SimulatedStage stage(plan->arm->arm().stage, so_stage);
+  ExecutorOptions eo;
+  eo.realtime = false;
+  Executor executor(plan->robot, *plan->arm, &drives, &stage, eo);
+  const std::filesystem::path record = dir / "run.sqlite";
+  std::filesystem::remove(record);
+  RunRecorder recorder(record, RunInfo{});
+  const ExecutionResult r = executor.Run(execution, &recorder);
+  recorder.Finish(r.completed ? "completed" : "aborted", r.reason);
+  ASSERT_TRUE(r.completed) << r.reason;
+  EXPECT_LE(r.max_tip_tracking_error, 50e-6);
+  const std::vector<RecordSample> rows = ReadRecordSamples(record);
+  double worst = 0.0;
+  for (std::size_t k = 0; k < rows.size(); k += 7) {
+    const JointVector q(rows[k].measured[0], rows[k].measured[1], rows[k].measured[2],
+                        rows[k].measured[3]);
+    const Eigen::Vector3d stage_read(rows[k].measured[5], rows[k].measured[6], rows[k].measured[7]);
+    worst = std::max(worst, plan->arm->RcmError(q, stage_read, plan->p_M_incision));
+  }
+  // The plan's bound, and the encoders' rounding at the RCM's lever (a count of θ1 or θ2 over
+  // the shaft's few millimetres beyond the incision is well under a micrometre).
+  EXPECT_LE(worst, plan->task.planner.rcm_bound + 2e-6);
+  RecordProperty("worst_rcm_error_um", std::to_string(worst * 1e6));
 }
 
 // A lens extraction task on `eye`: layers 0.5 mm, tracks 1 mm, 25 mL/min while sweeping.
