@@ -29,7 +29,7 @@ sclera_test(oct_tests
 
 sclera_test(hw_tests
   SOURCES hw/cia402_test.cc hw/encoder_test.cc hw/fault_injection_test.cc
-    hw/identification_test.cc hw/no_allocation_test.cc hw/simulated_arm_test.cc
+    hw/identification_test.cc hw/no_allocation_test.cc hw/simulated_arm_test.cc support/allocation_counter.cc
     hw/simulated_stage_test.cc
   LIBS sclera::hw)
 

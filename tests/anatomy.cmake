@@ -12,5 +12,5 @@ sclera_test(anatomy_tests
 
 # Its own program: it replaces the global allocation functions to count allocations.
 sclera_test(anatomy_alloc_tests
-  SOURCES anatomy/allocation_test.cc
+  SOURCES anatomy/allocation_test.cc support/allocation_counter.cc
   LIBS sclera::geometry)

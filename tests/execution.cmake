@@ -1,6 +1,6 @@
 # Tests of execution: the executor on the simulated robot, the run record, its plots.
 sclera_test(execution_tests
-  SOURCES execution/executor_test.cc execution/run_record_test.cc
+  SOURCES execution/executor_test.cc execution/run_record_test.cc support/allocation_counter.cc
   LIBS sclera::execution GTest::gmock)
 # run_plots_test reads the pictures back with OpenCV, independently of the code under test.
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgcodecs)

@@ -139,8 +139,6 @@ std::vector<FaultEvent> Faults(const TaskSpec& task, const std::vector<std::stri
   return out;
 }
 
-std::string TargetName(int target) { return std::string(FaultTargetName(target)); }
-
 }  // namespace
 
 int RunRun(const RunCliOptions& o, std::ostream& out, std::ostream& err) {
@@ -258,7 +256,7 @@ int RunRun(const RunCliOptions& o, std::ostream& out, std::ostream& err) {
     int best = -1;
     for (std::size_t i = 0; i < specs.size(); ++i) {
       if (matched[i] || specs[i].t > f.t + 1e-9) continue;
-      const bool same = TargetName(specs[i].target) == f.joint;
+      const bool same = FaultTargetName(specs[i].target) == f.joint;
       if (best < 0 || same) best = static_cast<int>(i);
       if (same) break;
     }
@@ -278,7 +276,7 @@ int RunRun(const RunCliOptions& o, std::ostream& out, std::ostream& err) {
   for (std::size_t i = 0; i < specs.size(); ++i) {
     if (matched[i] || specs[i].t > result.duration) continue;
     undetected.push_back({{"kind", std::string(ToString(specs[i].kind))},
-                          {"joint", TargetName(specs[i].target)},
+                          {"joint", std::string(FaultTargetName(specs[i].target))},
                           {"t_s", specs[i].t}});
   }
 

@@ -84,7 +84,6 @@ struct FaultRecord {
   const char* joint = "";
   double t = 0.0;
   std::array<char, 200> detail{};
-  const char* reaction = "";
 };
 
 template <typename... Args>
@@ -259,7 +258,7 @@ ExecutionResult Executor::Run(const ExecutionPlan& plan, RunRecorder* recorder) 
     int bus_bad = 0;
     Mode mode = Mode::kRunning;
     double index = 0.0, rate = 1.0, rate_target = 1.0;
-    int next_phase = 0, hold_cycles = 0, retract_cycles = 0;
+    int next_phase = 0, hold_cycles = 0;
     double retract_v = 0.0;
     bool d3_usable = true, faulted = false;
     Eigen::Vector3d stage_cmd = stage0;
@@ -365,7 +364,6 @@ ExecutionResult Executor::Run(const ExecutionPlan& plan, RunRecorder* recorder) 
           const double v_stop = std::sqrt(std::max(0.0, 2.0 * a * left));
           retract_v = std::min({retract_v + a * dt, retract_speed, v_stop});
           q_cmd[kD3] = std::max(safe_d3, q_cmd[kD3] - retract_v * dt);
-          ++retract_cycles;
           if (q_cmd[kD3] <= safe_d3) {
             ++hold_cycles;
             if (std::abs(q_meas[kD3] - safe_d3) < 5e-6 || hold_cycles > 500) {
@@ -581,7 +579,6 @@ ExecutionResult Executor::Run(const ExecutionPlan& plan, RunRecorder* recorder) 
     result.cycles = k;
     result.duration = static_cast<double>(k) * dt;
     result.final_d3 = q_meas[kD3];
-    (void)retract_cycles;
     if (options_.on_loop_end) options_.on_loop_end();
   };
   std::thread thread(loop);

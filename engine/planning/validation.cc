@@ -173,10 +173,8 @@ ValidationResult ValidateTrajectory(const PlanningProblem& problem,
       seen.push_back(part.keys[j]);
       r.violations.push_back(part.violations[j]);
     }
-    if (part.max_velocity.size() == n) {
-      r.max_velocity = r.max_velocity.cwiseMax(part.max_velocity);
-      r.max_acceleration = r.max_acceleration.cwiseMax(part.max_acceleration);
-    }
+    r.max_velocity = r.max_velocity.cwiseMax(part.max_velocity);
+    r.max_acceleration = r.max_acceleration.cwiseMax(part.max_acceleration);
     r.max_rcm_error = std::max(r.max_rcm_error, part.max_rcm_error);
   }
   // Between the samples, once every sample keeps the contract. A sample inside an anchor's ball

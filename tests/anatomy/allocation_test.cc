@@ -1,34 +1,13 @@
-// The queries a planner calls millions of times allocate nothing: counted by replacing the
-// global allocation functions in this test program only.
-#include <atomic>
-#include <cstdlib>
-#include <new>
+// The queries a planner calls millions of times allocate nothing: counted by the allocation
+// counter (tests/support/allocation_counter.h) linked into this test program only.
 #include <string>
 
 #include <gtest/gtest.h>
 
 #include "geometry/anatomy/collision.h"
 #include "geometry/robot/robot_description.h"
+#include "tests/support/allocation_counter.h"
 #include "tests/support/test_data.h"
-
-namespace {
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-// The replaced operator new allocates with malloc, so free is the matching release; GCC cannot
-// see that once the replacement is inlined into the standard allocator.
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-
-void* operator new(std::size_t n) {
-  ++g_allocations;
-  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t n) { return operator new(n); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
 
 namespace sclera {
 namespace {
@@ -70,7 +49,7 @@ TEST(NoAllocation, DistanceAndClearanceQueries) {
   std::array<LabelClearance, kNumTissues> clearance;
   std::array<LabelDistance, kNumTissues> distances;
 
-  const long before = g_allocations.load();
+  const long before = test::Allocations();
   double sink = 0.0;
   for (int k = 0; k < 100; ++k) {
     sink += checker.IsValid(X) ? 1.0 : 0.0;
@@ -83,11 +62,11 @@ TEST(NoAllocation, DistanceAndClearanceQueries) {
     sink += static_cast<double>(model.LabelAt(X.translation()));
     sink += checker.CheckMotion(arm, q0, q1, arm.stage_home()).s;
   }
-  EXPECT_EQ(g_allocations.load() - before, 0);
+  EXPECT_EQ(test::Allocations() - before, 0);
   // FCL's yes/no collision allocates inside FCL (its traversal nodes); it is not for inner loops.
-  const long before_fcl = g_allocations.load();
+  const long before_fcl = test::Allocations();
   sink += checker.InCollision(X) ? 1.0 : 0.0;
-  RecordProperty("fcl_allocations_per_call", std::to_string(g_allocations.load() - before_fcl));
+  RecordProperty("fcl_allocations_per_call", std::to_string(test::Allocations() - before_fcl));
   EXPECT_TRUE(std::isfinite(sink));
   EXPECT_TRUE(valid[0]);
   EXPECT_NEAR(distance[0], 1.0 * kMm - 0.3 * kMm - 0.1 * kMm, 1 * kUm);

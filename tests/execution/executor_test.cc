@@ -7,8 +7,6 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <cstdlib>
-#include <new>
 #include <numbers>
 #include <thread>
 
@@ -18,22 +16,8 @@
 #include "hw/fault_injection.h"
 #include "hw/simulated_arm.h"
 #include "hw/simulated_stage.h"
+#include "tests/support/allocation_counter.h"
 #include "tests/support/test_data.h"
-
-namespace {
-std::atomic<long> g_loop_allocations{0};
-thread_local bool t_counting = false;
-}  // namespace
-
-// These replace the global operators, so malloc and free pair up; GCC's check cannot see that.
-#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
-void* operator new(std::size_t size) {
-  if (t_counting) g_loop_allocations.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 namespace sclera {
 namespace {
@@ -143,17 +127,19 @@ TEST(Executor, TheLoopDoesNotAllocate) {
   const Bench b;
   auto drives = b.Drives();
   ExecutorOptions o = Fast();
-  o.on_loop_start = [] { t_counting = true; };
-  o.on_loop_end = [] { t_counting = false; };
+  // Counted on the loop's own thread, from its start to its end (the recorder's writer and
+  // this thread allocate as they please).
+  long at_start = 0, at_end = -1;
+  o.on_loop_start = [&] { at_start = test::ThreadAllocations(); };
+  o.on_loop_end = [&] { at_end = test::ThreadAllocations(); };
   Executor executor(b.robot, b.arm, drives.get(), nullptr, o);
   const std::filesystem::path file = test::TempDir("executor_alloc") / "run.sqlite";
   RunRecorder recorder(file, RunInfo{});
-  g_loop_allocations = 0;
   const ExecutionResult r = executor.Run(b.Plan(), &recorder);
   recorder.Finish("completed");
   ASSERT_TRUE(r.completed) << r.reason;
   EXPECT_GT(r.cycles, 2000);
-  EXPECT_EQ(g_loop_allocations.load(), 0) << "allocations in " << r.cycles << " cycles";
+  EXPECT_EQ(at_end - at_start, 0) << "allocations in " << r.cycles << " cycles";
 }
 
 TEST(Executor, AnOperatorPauseStopsThePathAndResumeFinishesIt) {

@@ -1,27 +1,13 @@
 // The 1 kHz path allocates nothing: every heap allocation of this program is counted, and the
 // simulated robot's cycles must not add to the count.
-#include <atomic>
-#include <cstdlib>
-#include <new>
 
 #include <gtest/gtest.h>
 
 #include "hw/fault_injection.h"
 #include "hw/simulated_arm.h"
 #include "hw/simulated_stage.h"
+#include "tests/support/allocation_counter.h"
 #include "tests/support/test_data.h"
-
-namespace {
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-void* operator new(std::size_t size) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 namespace sclera {
 namespace {
@@ -35,7 +21,7 @@ TEST(SimulatedRobot, CyclesDoNotAllocate) {
   StageCommand stage_command;
   stage_command.setpoint = robot.arms.front().stage.home;
   StageFeedback stage_feedback;
-  const long before = g_allocations.load();
+  const long before = test::Allocations();
   for (int i = 0; i < 2000; ++i) {
     for (int d = 0; d < kNumDrives; ++d) {
       command.drives[d].controlword = ControlwordTowardOperationEnabled(
@@ -46,7 +32,7 @@ TEST(SimulatedRobot, CyclesDoNotAllocate) {
     (void)arm.Exchange(command, &feedback);
     (void)stage.Exchange(stage_command, &stage_feedback);
   }
-  EXPECT_EQ(g_allocations.load() - before, 0);
+  EXPECT_EQ(test::Allocations() - before, 0);
   EXPECT_EQ(StateFromStatusword(feedback.drives[kDriveD3].statusword),
             Cia402State::kOperationEnabled);
 }
@@ -86,7 +72,7 @@ TEST(SimulatedRobot, FaultsAndTheirCyclesDoNotAllocate) {
   stage_command.setpoint = robot.arms.front().stage.home;
   StageFeedback stage_feedback;
   int timeouts = 0, mismatches = 0;
-  const long before = g_allocations.load();
+  const long before = test::Allocations();
   for (int i = 0; i < 2000; ++i) {
     schedule.Apply(i * 1e-3, &arm, &stage);
     for (int d = 0; d < kNumDrives; ++d) {
@@ -100,7 +86,7 @@ TEST(SimulatedRobot, FaultsAndTheirCyclesDoNotAllocate) {
     mismatches += status == BusStatus::kWorkingCounterMismatch;
     (void)stage.Exchange(stage_command, &stage_feedback);
   }
-  EXPECT_EQ(g_allocations.load() - before, 0);
+  EXPECT_EQ(test::Allocations() - before, 0);
   EXPECT_EQ(schedule.num_applied(), schedule.events().size());
   EXPECT_EQ(timeouts, 5);      // the default spike
   EXPECT_EQ(mismatches, 600);  // d5 lost from 1.4 s on
