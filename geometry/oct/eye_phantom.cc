@@ -11,6 +11,7 @@
 #include <mutex>
 #include <numbers>
 #include <random>
+#include <sstream>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -517,6 +518,80 @@ void ConvolveAxis(std::vector<std::complex<float>>* field, const std::array<std:
   });
 }
 
+// Σ k² of the kernel ConvolveAxis applies for `sigma` (1 where it applies none): the variance
+// that convolution leaves of unit white noise.
+double KernelEnergy(double sigma) {
+  if (sigma < 0.05) return 1.0;
+  std::vector<double> k;
+  GaussianKernel(sigma, &k);
+  double energy = 0.0;
+  for (const double v : k) energy += v * v;
+  return energy;
+}
+
+bool IsFluid(Tissue t) { return t == kAqueous || t == kVitreous; }
+
+std::string Number(double value) {
+  std::ostringstream out;
+  out.precision(9);
+  out << value;
+  return out.str();
+}
+
+// Throws std::invalid_argument naming the option, its value and what was expected.
+void Require(bool ok, const std::string& field, double value, const std::string& expected) {
+  if (!ok) {
+    throw std::invalid_argument("phantom option " + field + " = " + Number(value) + ", expected " +
+                                expected);
+  }
+}
+
+void ValidateVariations(const PhantomOptions& o) {
+  const ScannerModel& sc = o.scanner;
+  Require(std::isfinite(sc.sensitivity_db), "scanner.sensitivity_db", sc.sensitivity_db,
+          "a finite level in dB");
+  Require(sc.saturation_db > 0.0, "scanner.saturation_db", sc.saturation_db,
+          "a level above the noise in dB (> 0, or infinity for none)");
+  Require(std::isfinite(sc.display_gamma) && sc.display_gamma > 0.0, "scanner.display_gamma",
+          sc.display_gamma, "a finite gamma > 0");
+  Require(std::abs(sc.display_offset) <= 1.0, "scanner.display_offset", sc.display_offset,
+          "a fraction of full scale in [-1, 1]");
+  Require(sc.speckle_grain >= 1.0 && sc.speckle_grain <= 10.0, "scanner.speckle_grain",
+          sc.speckle_grain, "a ratio to the point-spread function in [1, 10]");
+  Require(std::isfinite(o.attenuation_scale) && o.attenuation_scale >= 0.0, "attenuation_scale",
+          o.attenuation_scale, "a finite factor >= 0");
+  const FluidScatter& f = o.fluid;
+  Require(!std::isnan(f.haze_db) && f.haze_db < std::numeric_limits<double>::infinity(),
+          "fluid.haze_db", f.haze_db, "a level in dB (or -infinity for none)");
+  Require(std::isfinite(f.haze_attenuation) && f.haze_attenuation >= 0.0, "fluid.haze_attenuation",
+          f.haze_attenuation, "a finite attenuation >= 0 [1/m]");
+  Require(f.floater_count >= 0 && f.floater_count <= 1000, "fluid.floater_count", f.floater_count,
+          "a count in [0, 1000]");
+  if (f.floater_count > 0) {
+    Require(std::isfinite(f.floater_radius_min) && f.floater_radius_min > 0.0,
+            "fluid.floater_radius_min", f.floater_radius_min, "a radius > 0 [m]");
+    Require(std::isfinite(f.floater_radius_max) && f.floater_radius_max >= f.floater_radius_min,
+            "fluid.floater_radius_max", f.floater_radius_max, "a radius >= floater_radius_min");
+    Require(std::isfinite(f.floater_db), "fluid.floater_db", f.floater_db, "a finite level in dB");
+    Require(std::isfinite(f.floater_shadow_db) && f.floater_shadow_db >= 0.0,
+            "fluid.floater_shadow_db", f.floater_shadow_db, "a finite loss >= 0 in dB");
+  }
+  const BScanMotion& m = o.motion;
+  Require(std::isfinite(m.lateral_rms) && m.lateral_rms >= 0.0, "motion.lateral_rms", m.lateral_rms,
+          "a finite rms >= 0 [m]");
+  Require(std::isfinite(m.axial_rms) && m.axial_rms >= 0.0, "motion.axial_rms", m.axial_rms,
+          "a finite rms >= 0 [m]");
+  if (!m.displacement.empty()) {
+    Require(static_cast<std::int64_t>(m.displacement.size()) == o.size[1],
+            "motion.displacement (its size)", static_cast<double>(m.displacement.size()),
+            "one displacement per B-scan, " + std::to_string(o.size[1]));
+    for (const Eigen::Vector3d& d : m.displacement) {
+      Require(d.allFinite() && d.norm() < 1e-3, "motion.displacement (a norm)", d.norm(),
+              "finite displacements under 1 mm");
+    }
+  }
+}
+
 PhantomTool RandomTool(std::mt19937_64& rng, const Anatomy& anatomy, EyeKind kind,
                        const Eigen::Vector3d& fov) {
   std::uniform_real_distribution<double> u(0.0, 1.0);
@@ -559,6 +634,51 @@ PhantomTool RandomTool(std::mt19937_64& rng, const Anatomy& anatomy, EyeKind kin
   throw std::runtime_error("could not place a random tool clear of the tissue");
 }
 
+// Seeded floaters in the fluid of `anatomy`, in the scene frame.
+std::vector<PhantomFloater> PlaceFloaters(const FluidScatter& fluid, const Anatomy& anatomy,
+                                          const Eigen::Vector3d& fov, std::uint64_t seed) {
+  std::vector<PhantomFloater> out;
+  if (fluid.floater_count <= 0) return out;
+  // Their own generator: floaters change neither the anatomy nor the speckle of a seed.
+  std::mt19937_64 rng(RowSeed(seed, 0, 3));
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (int i = 0; i < fluid.floater_count; ++i) {
+    for (int attempt = 0; attempt < 200; ++attempt) {
+      PhantomFloater f;
+      f.radius =
+          fluid.floater_radius_min + u(rng) * (fluid.floater_radius_max - fluid.floater_radius_min);
+      f.centre = {(u(rng) - 0.5) * fov.x(), (u(rng) - 0.5) * fov.y(), u(rng) * fov.z()};
+      f.backscatter_db = fluid.floater_db;
+      f.shadow_db = fluid.floater_shadow_db;
+      const Eigen::Vector3d half_height(0, 0, f.radius);
+      if (IsFluid(anatomy.LabelAt(f.centre)) && IsFluid(anatomy.LabelAt(f.centre - half_height)) &&
+          IsFluid(anatomy.LabelAt(f.centre + half_height))) {
+        out.push_back(f);
+        break;
+      }
+    }
+  }
+  return out;
+}
+
+// Per-B-scan displacements of the scene (see BScanMotion).
+std::vector<Eigen::Vector3d> MakeMotion(const BScanMotion& motion, std::int64_t ny,
+                                        std::uint64_t seed) {
+  if (!motion.displacement.empty()) return motion.displacement;
+  std::vector<Eigen::Vector3d> out(static_cast<std::size_t>(ny), Eigen::Vector3d::Zero());
+  if (motion.lateral_rms == 0.0 && motion.axial_rms == 0.0) return out;
+  std::mt19937_64 rng(RowSeed(seed, 0, 4));
+  std::normal_distribution<double> n(0.0, 1.0);
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (Eigen::Vector3d& d : out) {
+    const double x = n(rng), y = n(rng), z = n(rng);
+    d = {motion.lateral_rms * x, motion.lateral_rms * y, motion.axial_rms * z};
+    mean += d / static_cast<double>(ny);
+  }
+  for (Eigen::Vector3d& d : out) d -= mean;
+  return out;
+}
+
 }  // namespace
 
 std::string_view ToString(EyeKind kind) {
@@ -597,6 +717,7 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
   if (!(options.field_of_view.minCoeff() > 0.0) || options.field_of_view.maxCoeff() > 50 * kMm) {
     throw std::invalid_argument("phantom field of view must lie in (0, 50] mm on every axis");
   }
+  ValidateVariations(options);
   const Eigen::Vector3d& fov = options.field_of_view;
   const std::int64_t nx = options.size[0], ny = options.size[1], nd = options.size[2];
   const double dx = fov.x() / nx, dy = fov.y() / ny, dd = fov.z() / nd;
@@ -617,6 +738,11 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
       throw std::invalid_argument("phantom tool shaft radius must be positive");
     }
   }
+  const std::vector<PhantomFloater> floaters =
+      PlaceFloaters(options.fluid, *anatomy, fov, options.seed);
+  const std::vector<Eigen::Vector3d> motion = MakeMotion(options.motion, ny, options.seed);
+  const bool has_motion = std::any_of(motion.begin(), motion.end(),
+                                      [](const Eigen::Vector3d& d) { return !d.isZero(); });
 
   // Geometry: lateral x, lateral y centred on 0; sample 0 at z = 0; +z is depth.
   Eigen::Vector3d origin(-0.5 * fov.x() + 0.5 * dx, -0.5 * fov.y() + 0.5 * dy, 0.0);
@@ -642,19 +768,44 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
   // Field: per sample, backscatter amplitude × transmission × circular complex Gaussian.
   std::vector<std::complex<float>> field(static_cast<std::size_t>(nd * nx * ny));
   std::vector<std::complex<float>> specular(field.size(), {0.0f, 0.0f});
-  const double sensitivity_db = 52.0;  // reference reflector (0 dB) above the noise rms
+  const double sensitivity_db = options.scanner.sensitivity_db;  // reference reflector (0 dB)
   const double amplitude_ref = options.scanner.noise_floor * std::pow(10.0, sensitivity_db / 20.0);
   const double sigma_axial = options.scanner.axial_resolution / 2.3548;  // [m, image]
   constexpr int kSub = 4;                                                // sub-steps per sample
   const double h_image = dd / kSub;
 
   // Per-tissue constants: intensity backscatter and, per geometric metre, amplitude decay.
-  std::array<double, kNumTissues> backscatter_of{}, index_of{}, decay_of{};
+  std::array<double, kNumTissues> backscatter_of{}, index_of{}, decay_of{}, attenuation_of{};
+  const FluidScatter& fluid = options.fluid;
+  const bool haze = fluid.haze_db > -std::numeric_limits<double>::infinity();
   for (int t = 0; t < kNumTissues; ++t) {
     backscatter_of[t] = std::pow(10.0, kOptics[t].backscatter_db / 10.0);
+    attenuation_of[t] = kOptics[t].attenuation * options.attenuation_scale;
+    if (haze && IsFluid(static_cast<Tissue>(t))) {
+      // Intensities of independent scatterers add.
+      backscatter_of[t] += std::pow(10.0, fluid.haze_db / 10.0);
+      attenuation_of[t] += fluid.haze_attenuation;
+    }
     index_of[t] = options.optics ? GroupIndex(static_cast<Tissue>(t), options.media) : 1.0;
-    decay_of[t] = std::exp(-0.5 * kOptics[t].attenuation * h_image / index_of[t]);
+    decay_of[t] = std::exp(-0.5 * attenuation_of[t] * h_image / index_of[t]);
   }
+  // Floaters as Gaussian blobs: intensity backscatter and attenuation at the centre, and how
+  // far (squared) from it they are evaluated.
+  struct FloaterModel {
+    Eigen::Vector3d centre;
+    double inverse_radius_sq, reach, backscatter, attenuation;
+  };
+  std::vector<FloaterModel> floater_models;
+  for (const PhantomFloater& f : floaters) {
+    const double peak_attenuation =
+        f.shadow_db / (10.0 * std::log10(std::numbers::e) * f.radius * std::sqrt(std::numbers::pi));
+    floater_models.push_back({f.centre, 1.0 / (f.radius * f.radius), 2.5 * f.radius,
+                              std::pow(10.0, f.backscatter_db / 10.0), peak_attenuation});
+  }
+  // Coarse speckle: the scatterers' complex field (unit white noise) is kept apart from its
+  // mean amplitude until it has been correlated (see ScannerModel::speckle_grain).
+  const bool coarse_speckle = options.scanner.speckle_grain > 1.0;
+  std::vector<float> speckle_amplitude(coarse_speckle ? field.size() : 0);
   std::vector<double> rolloff_of(static_cast<std::size_t>(nd));
   for (std::int64_t k = 0; k < nd; ++k) {
     const double depth_fraction = (k + 0.5) / nd;
@@ -676,14 +827,19 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
     std::normal_distribution<float> gauss(0.0f, 1.0f);
     std::vector<double> surface_f_prev(n_surfaces);
     ColumnProfile profile;
+    // The scene moved by `shift` in this B-scan: the ray through scanner position q meets the
+    // scene at q − shift, and everything below is traced in the scene's frame.
+    const Eigen::Vector3d shift = motion[static_cast<std::size_t>(iy)];
     for (std::int64_t ix = 0; ix < nx; ++ix) {
-      const Eigen::Vector2d xy = lateral(ix, iy);
+      const Eigen::Vector2d xy =
+          has_motion ? Eigen::Vector2d(lateral(ix, iy) - shift.head<2>()) : lateral(ix, iy);
       anatomy->Profile(xy.x(), xy.y(), &profile);
       for (int s = 0; s < n_surfaces; ++s) {
-        surfaces[s].geometric.at(ix, iy) = static_cast<float>(profile.surface_z[s]);
+        surfaces[s].geometric.at(ix, iy) = static_cast<float>(
+            has_motion ? profile.surface_z[s] + shift.z() : profile.surface_z[s]);
       }
       // March along the ray in image-depth sub-steps.
-      Eigen::Vector3d p(xy.x(), xy.y(), 0.0);
+      Eigen::Vector3d p(xy.x(), xy.y(), has_motion ? -shift.z() : 0.0);
       Eigen::Vector3d dir = Eigen::Vector3d::UnitZ();
       Tissue tissue = profile.At(p.z());
       double transmission = 1.0;  // amplitude
@@ -753,9 +909,28 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
               surface_f_prev[s] = f;
             }
             const double fraction = step * n / h_image;
-            backscatter += fraction * backscatter_of[tissue] * transmission * transmission;
-            transmission *= fraction == 1.0 ? decay_of[tissue]
-                                            : std::exp(-0.5 * kOptics[tissue].attenuation * step);
+            double floater_backscatter = 0.0, floater_attenuation = 0.0;
+            if (!floater_models.empty() && IsFluid(tissue)) {
+              const Eigen::Vector3d mid = p + 0.5 * step * dir;
+              for (const FloaterModel& f : floater_models) {
+                if (std::abs(mid.z() - f.centre.z()) > f.reach) continue;
+                const double r2 = (mid - f.centre).squaredNorm();
+                if (r2 > f.reach * f.reach) continue;
+                const double density = std::exp(-r2 * f.inverse_radius_sq);
+                floater_backscatter += f.backscatter * density;
+                floater_attenuation += f.attenuation * density;
+              }
+            }
+            if (floater_backscatter > 0.0 || floater_attenuation > 0.0) {
+              backscatter += fraction * (backscatter_of[tissue] + floater_backscatter) *
+                             transmission * transmission;
+              transmission *=
+                  std::exp(-0.5 * (attenuation_of[tissue] + floater_attenuation) * step);
+            } else {
+              backscatter += fraction * backscatter_of[tissue] * transmission * transmission;
+              transmission *= fraction == 1.0 ? decay_of[tissue]
+                                              : std::exp(-0.5 * attenuation_of[tissue] * step);
+            }
             if (anatomy->Hides(tissue)) hidden = true;
             budget -= step * n;
             image_depth += step * n;
@@ -776,8 +951,14 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
         backscatter /= kSub;  // each sub-step's pieces add up to weight 1
         const double amplitude =
             amplitude_ref * std::sqrt(backscatter) * rolloff_of[k] / std::sqrt(2.0);
-        field[column + k] = std::complex<float>(static_cast<float>(amplitude * gauss(row_rng)),
-                                                static_cast<float>(amplitude * gauss(row_rng)));
+        if (coarse_speckle) {
+          const float re = gauss(row_rng), im = gauss(row_rng);
+          speckle_amplitude[column + k] = static_cast<float>(amplitude);
+          field[column + k] = std::complex<float>(re, im);
+        } else {
+          field[column + k] = std::complex<float>(static_cast<float>(amplitude * gauss(row_rng)),
+                                                  static_cast<float>(amplitude * gauss(row_rng)));
+        }
       }
       if (std::isfinite(tool_image_depth) && tool_image_depth < fov.z()) {
         // A metal surface: a coherent specular reflection, strongest where its normal faces
@@ -801,9 +982,25 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
   };
   ParallelFor(ny, render_row);
 
+  const double sigma_lateral = options.scanner.lateral_resolution / 2.3548;
+  if (coarse_speckle) {
+    // Correlate the unit white field so that, after the PSF's blur below, its correlation is
+    // grain · σ_PSF per axis (Gaussians' variances add); keep its variance at 1, then give it
+    // the scatterers' mean amplitude.
+    const double extra = std::sqrt(std::pow(options.scanner.speckle_grain, 2) - 1.0);
+    const std::array<double, 3> sigma = {extra * sigma_axial / dd, extra * sigma_lateral / dx,
+                                         extra * sigma_lateral / dy};
+    double energy = 1.0;
+    for (int axis = 0; axis < 3; ++axis) {
+      ConvolveAxis(&field, grid, axis, sigma[axis]);
+      energy *= KernelEnergy(sigma[axis]);
+    }
+    const float gain = static_cast<float>(1.0 / std::sqrt(energy));
+    for (std::size_t i = 0; i < field.size(); ++i) field[i] *= gain * speckle_amplitude[i];
+  }
+
   // Blur the speckle field by the point-spread function (the specular term is already shaped
   // axially), then add both, the lateral blur to the specular term too.
-  const double sigma_lateral = options.scanner.lateral_resolution / 2.3548;
   ConvolveAxis(&field, grid, 0, sigma_axial / dd);
   ConvolveAxis(&field, grid, 1, sigma_lateral / dx);
   ConvolveAxis(&field, grid, 2, sigma_lateral / dy);
@@ -832,6 +1029,9 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
   const Eigen::Vector3d volume_origin = origin + Eigen::Vector3d(0, 0, 0.5 * dd / top_index);
   Volume volume(options.voxel_type, sizes, volume_origin, directions);
   const ScannerModel& sc = options.scanner;
+  const double saturation_magnitude =
+      std::isinf(sc.saturation_db) ? std::numeric_limits<double>::infinity()
+                                   : sc.noise_floor * std::pow(10.0, sc.saturation_db / 20.0);
   const auto detect_row = [&](std::int64_t iy) {
     std::mt19937_64 row_rng(RowSeed(options.seed, iy, 2));
     std::normal_distribution<float> gauss(0.0f, 1.0f);
@@ -840,10 +1040,15 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
       for (std::int64_t k = 0; k < nd; ++k) {
         const std::complex<double> noise(sc.noise_floor * gauss(row_rng),
                                          sc.noise_floor * gauss(row_rng));
-        const double magnitude = std::abs(std::complex<double>(field[column + k]) +
-                                          std::complex<double>(specular[column + k]) + noise);
+        double magnitude = std::abs(std::complex<double>(field[column + k]) +
+                                    std::complex<double>(specular[column + k]) + noise);
+        if (magnitude > saturation_magnitude) magnitude = saturation_magnitude;
         const double db = 20.0 * std::log10(magnitude / sc.noise_floor + 1e-12);
-        const double normalized = std::clamp((db - sc.floor_db) / sc.dynamic_range_db, 0.0, 1.0);
+        double normalized = std::clamp((db - sc.floor_db) / sc.dynamic_range_db, 0.0, 1.0);
+        if (sc.display_gamma != 1.0) normalized = std::pow(normalized, sc.display_gamma);
+        if (sc.display_offset != 0.0) {
+          normalized = std::clamp(sc.display_offset + normalized, 0.0, 1.0);
+        }
         const std::int64_t offset =
             options.depth_fastest ? volume.Offset(k, ix, iy) : volume.Offset(ix, iy, k);
         switch (options.voxel_type) {
@@ -884,6 +1089,8 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
   out.volume = std::move(volume);
   out.surfaces = std::move(surfaces);
   out.tool = options.tool;
+  out.floaters = floaters;
+  out.motion = motion;
   out.options = options;
   out.options.progress = nullptr;  // the caller's callback need not outlive this call
   return out;
