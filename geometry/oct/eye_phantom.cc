@@ -650,9 +650,12 @@ std::vector<PhantomFloater> PlaceFloaters(const FluidScatter& fluid, const Anato
       f.centre = {(u(rng) - 0.5) * fov.x(), (u(rng) - 0.5) * fov.y(), u(rng) * fov.z()};
       f.backscatter_db = fluid.floater_db;
       f.shadow_db = fluid.floater_shadow_db;
-      const Eigen::Vector3d half_height(0, 0, f.radius);
-      if (IsFluid(anatomy.LabelAt(f.centre)) && IsFluid(anatomy.LabelAt(f.centre - half_height)) &&
-          IsFluid(anatomy.LabelAt(f.centre + half_height))) {
+      // The whole blob (to where its density is negligible) lies in the fluid and below the
+      // top of the range, so that its shadow is the stated one.
+      const Eigen::Vector3d reach(0, 0, 2.5 * f.radius);
+      if (f.centre.z() >= reach.z() && IsFluid(anatomy.LabelAt(f.centre)) &&
+          IsFluid(anatomy.LabelAt(f.centre - reach)) &&
+          IsFluid(anatomy.LabelAt(f.centre + reach))) {
         out.push_back(f);
         break;
       }
@@ -985,17 +988,20 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
   const double sigma_lateral = options.scanner.lateral_resolution / 2.3548;
   if (coarse_speckle) {
     // Correlate the unit white field so that, after the PSF's blur below, its correlation is
-    // grain · σ_PSF per axis (Gaussians' variances add); keep its variance at 1, then give it
-    // the scatterers' mean amplitude.
-    const double extra = std::sqrt(std::pow(options.scanner.speckle_grain, 2) - 1.0);
-    const std::array<double, 3> sigma = {extra * sigma_axial / dd, extra * sigma_lateral / dx,
-                                         extra * sigma_lateral / dy};
-    double energy = 1.0;
+    // grain · σ_PSF per axis (Gaussians' variances add), then give it the scatterers' mean
+    // amplitude scaled so that the blurred field's mean intensity is what it is at grain 1
+    // (the PSF alone leaves Σk² of white noise's variance; both blurs together about that of
+    // a Gaussian of grain · σ_PSF).
+    const double grain = options.scanner.speckle_grain;
+    const double extra = std::sqrt(grain * grain - 1.0);
+    const std::array<double, 3> sigma_psf = {sigma_axial / dd, sigma_lateral / dx,
+                                             sigma_lateral / dy};
+    double energy_ratio = 1.0;
     for (int axis = 0; axis < 3; ++axis) {
-      ConvolveAxis(&field, grid, axis, sigma[axis]);
-      energy *= KernelEnergy(sigma[axis]);
+      ConvolveAxis(&field, grid, axis, extra * sigma_psf[axis]);
+      energy_ratio *= KernelEnergy(sigma_psf[axis]) / KernelEnergy(grain * sigma_psf[axis]);
     }
-    const float gain = static_cast<float>(1.0 / std::sqrt(energy));
+    const float gain = static_cast<float>(std::sqrt(energy_ratio));
     for (std::size_t i = 0; i < field.size(); ++i) field[i] *= gain * speckle_amplitude[i];
   }
 

@@ -47,9 +47,9 @@ struct ScannerModel {
   double display_offset = 0.0;  ///< fraction of full scale added after the gamma, in [−1, 1]
   /// Correlation size of the speckle relative to the point-spread function's, ≥ 1 (1: the
   /// speckle of a single acquisition, as large as the PSF). Above 1 the scatterers' complex
-  /// field is correlated before the PSF blur by a Gaussian of σ_PSF·√(grain² − 1) per axis (unit
-  /// variance kept), so the speckle's intensity correlation has grain · σ_PSF while the mean
-  /// signal and the PSF's blur of the anatomy stay as they are.
+  /// field is correlated before the PSF blur by a Gaussian of σ_PSF·√(grain² − 1) per axis, so
+  /// the speckle's intensity correlation has σ = grain · σ_PSF, while the mean intensity and the
+  /// PSF's blur of the anatomy stay as they are.
   double speckle_grain = 1.0;
 };
 
@@ -70,8 +70,9 @@ struct FluidScatter {
   double haze_db = -std::numeric_limits<double>::infinity();
   /// Intensity attenuation added to the fluid by the haze [1/m].
   double haze_attenuation = 0.0;
-  /// Number of floaters, placed at seeded random positions inside the fluid (a floater whose
-  /// place cannot be found in the fluid after many tries is left out).
+  /// Number of floaters, placed at seeded random positions in the fluid with 2.5 radii of fluid
+  /// above and below the centre, inside the depth range (a floater whose place cannot be found
+  /// after many tries is left out).
   int floater_count = 0;
   /// Floater radius range [m]: each floater's density is exp(−(|p − centre| / radius)²), drawn
   /// uniformly from [min, max]; only where the medium is fluid.
