@@ -136,6 +136,8 @@ MotionPlan PlanMotion(const PlanningProblem& problem, const MotionPlannerOptions
     if (options.max_tip_speed > 0.0) {
       LimitTipSpeed(problem, &segment.trajectory, options.max_tip_speed, options.sample_rate);
     }
+    // Whole periods: joined to the segments before and after it, its samples stay on one grid.
+    RoundUpToPeriods(&segment.trajectory, options.sample_rate);
     segment.samples = Sample(segment.trajectory, options.sample_rate);
     segment.validation = ValidateTrajectory(problem, segment.samples);
     segment.rcm_bound = problem.rcm_bound();
@@ -185,6 +187,7 @@ MotionPlan Replan(const PlanningProblem& problem, const MotionPlannerOptions& op
   MotionSegment segment;
   segment.name = "recentre";
   segment.trajectory = StraightMotion(recentre, problem.start(), target);
+  RoundUpToPeriods(&segment.trajectory, options.sample_rate);
   segment.samples = Sample(segment.trajectory, options.sample_rate);
   const Clock::time_point t_val = Clock::now();
   segment.validation = ValidateTrajectory(recentre, segment.samples);

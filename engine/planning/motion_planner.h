@@ -71,10 +71,14 @@ struct MotionPlan {
 };
 
 /// The samples of consecutive segments in one, times running on: each later segment's first
-/// sample, which repeats the one before (both at rest there), is left out.
+/// sample, which repeats the one before (both at rest there), is left out. Segments whose
+/// durations are whole sample periods (RoundUpToPeriods, as PlanMotion and Replan make them)
+/// join on one grid: every step one period, from 0 to the end.
 [[nodiscard]] TrajectorySamples JoinSamples(std::span<const MotionSegment* const> segments);
 
-/// Plan (OMPL), optimize (Ipopt) and validate at the sample rate. Expected failures are
+/// Plan (OMPL), optimize (Ipopt) and validate at the sample rate; each segment lasts a whole
+/// number of sample periods (RoundUpToPeriods), and the samples validated are the ones
+/// Samples() joins. Expected failures are
 /// statuses with a message: an invalid start or goal, no path in time, an optimizer that finds
 /// no feasible trajectory, a trajectory that breaks the safety contract.
 [[nodiscard]] MotionPlan PlanMotion(const PlanningProblem& problem,

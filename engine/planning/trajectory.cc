@@ -114,4 +114,15 @@ TrajectorySamples Sample(const SplineTrajectory& trajectory, double rate) {
   return s;
 }
 
+double RoundUpToPeriods(SplineTrajectory* trajectory, double rate) {
+  if (!(rate > 0.0)) throw std::invalid_argument("RoundUpToPeriods: the rate must be positive");
+  const double periods = trajectory->duration() * rate;
+  const double whole = std::max(1.0, std::ceil(periods - 1e-9));
+  if (!(periods > 0.0)) return 1.0;
+  const double k = whole / periods;
+  // Set from the whole number itself, so that the duration is N / rate to the last bit or two.
+  trajectory->h = whole / (rate * (trajectory->points() - 3));
+  return k;
+}
+
 }  // namespace sclera

@@ -52,4 +52,13 @@ struct TrajectorySamples {
 };
 [[nodiscard]] TrajectorySamples Sample(const SplineTrajectory& trajectory, double rate = 1000.0);
 
+/// The trajectory slowed uniformly until its duration is a whole number N ≥ 1 of periods of
+/// `rate` (its knot spacing scaled by k = N / (T · rate) ≥ 1, which scales velocities by 1/k,
+/// accelerations by 1/k², jerks by 1/k³ and leaves the path as it is: every limit and margin
+/// it kept still holds). Its samples (Sample) then fall on the grid k / rate from 0 to its end,
+/// so that segments joined end to end stay on one grid (the trajectory file's one row per
+/// period). A duration within 1e-9 of a period of a whole number is taken as whole. Returns k.
+/// @throws std::invalid_argument for a rate ≤ 0.
+double RoundUpToPeriods(SplineTrajectory* trajectory, double rate = 1000.0);
+
 }  // namespace sclera

@@ -311,6 +311,64 @@ TEST(MotionPlanner, MovesTheStageToReachAGoalTheArmMissesFromTheStartsStage) {
   EXPECT_EQ(planned, 3);
 }
 
+// Three motions planned one after another (each from where the one before stopped) and joined:
+// the file's contract is one row per millisecond, so every step of the joined samples is
+// exactly 1 ms from 0 to the end, across the joins too, and each joined sample is its own
+// segment evaluated at that time (less the durations of the segments before it).
+TEST(MotionPlanner, JoinedSegmentsStayOnTheMillisecondGrid) {
+  const auto scene = test::MakeAnteriorScene();
+  std::mt19937_64 rng(37);
+  const std::optional<PlanningProblem> first = RandomProblem(*scene, rng);
+  ASSERT_TRUE(first);
+  std::vector<MotionPlan> plans;
+  std::optional<PlanningProblem> problem = *first;
+  for (int n = 0; n < 3; ++n) {
+    MotionPlan plan = PlanMotion(*problem);
+    ASSERT_TRUE(plan.ok()) << n << ": " << plan.message;
+    const TrajectorySamples& s = plan.segments.back().samples;
+    const Configuration end = s.q.col(s.size() - 1);
+    plans.push_back(std::move(plan));
+    const std::optional<Configuration> next = test::RandomValidConfiguration(*problem, rng);
+    ASSERT_TRUE(next);
+    const Eigen::Vector3d goal = problem->ToolPose(*next).translation();
+    problem.emplace(scene->Problem(end.head<4>(), goal));
+  }
+  std::vector<const MotionSegment*> segments;
+  for (const MotionPlan& p : plans) {
+    for (const MotionSegment& s : p.segments) segments.push_back(&s);
+  }
+  ASSERT_GE(segments.size(), 3u);
+  const TrajectorySamples joined = JoinSamples(segments);
+  ASSERT_GT(joined.size(), 3);
+  EXPECT_EQ(joined.t.front(), 0.0);
+  int off_grid = 0;
+  for (int k = 1; k < joined.size(); ++k) {
+    const double step = joined.t[k] - joined.t[k - 1];
+    if (std::abs(step - 1e-3) > 1e-9) {
+      ++off_grid;
+      ADD_FAILURE() << "step " << k << " at t = " << joined.t[k] << " s: " << step * 1e6 << " us";
+    }
+    EXPECT_NEAR(joined.t[k], k * 1e-3, 1e-9) << k;
+  }
+  EXPECT_EQ(off_grid, 0);
+  // Each sample is its segment's own evaluation at the joined time, less the segments before.
+  double offset = 0.0;
+  std::size_t n = 0;
+  Eigen::VectorXd q, v;
+  for (int k = 0; k < joined.size(); ++k) {
+    while (n + 1 < segments.size() &&
+           joined.t[k] > offset + segments[n]->trajectory.duration() + 1e-12) {
+      offset += segments[n]->trajectory.duration();
+      ++n;
+    }
+    segments[n]->trajectory.Evaluate(joined.t[k] - offset, &q, &v);
+    ASSERT_LT((joined.q.col(k) - q).cwiseAbs().maxCoeff(), 1e-12) << "t = " << joined.t[k];
+    ASSERT_LT((joined.v.col(k) - v).cwiseAbs().maxCoeff(), 1e-9) << "t = " << joined.t[k];
+  }
+  EXPECT_EQ(n + 1, segments.size());
+  EXPECT_NEAR(joined.t.back(), offset + segments.back()->trajectory.duration(), 1e-12);
+}
+
 TEST(MotionPlanner, WritesTheTrajectoryFileAndReport) {
   const auto scene = test::MakeAnteriorScene();
   std::mt19937_64 rng(31);
