@@ -6,8 +6,23 @@ sclera_test(oct_segment_tests
     oct/segmentation_graph_test.cc
     oct/segmentation_test.cc
     oct/segmentation_model_test.cc
+    oct/randomized_segmentation_test.cc
+    support/randomized_scan.cc
   LIBS sclera::geometry ${OpenCV_LIBS})
 target_include_directories(oct_segment_tests SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+
+# The full domain-randomized segmentation sweep (issue 19's acceptance set): the subset's file
+# built with SCLERA_FULL_SWEEP in a program of its own, labelled `sweep`, so that the ordinary
+# run (ctest -LE sweep) leaves it out. Run it with: ctest -L sweep --output-on-failure
+add_executable(oct_segment_sweep_tests oct/randomized_segmentation_test.cc
+  support/randomized_scan.cc)
+target_link_libraries(oct_segment_sweep_tests PRIVATE sclera::geometry GTest::gtest_main
+  sclera_warnings)
+target_include_directories(oct_segment_sweep_tests PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(oct_segment_sweep_tests PRIVATE SCLERA_FULL_SWEEP=1)
+gtest_discover_tests(oct_segment_sweep_tests DISCOVERY_TIMEOUT 60
+  TEST_PREFIX "oct_segment_sweep_tests."
+  PROPERTIES LABELS sweep TIMEOUT 7200)
 
 # Fixed-weight ONNX models for the learned-model path, built at build time by Debian's
 # python3-onnx (tests/support/make_onnx_model.py; no training, no downloads). The interpreter
