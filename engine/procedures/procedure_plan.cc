@@ -67,7 +67,10 @@ double LeastEndFaceClearance(const PlanningProblem& problem, const AnatomyModel&
   return least;
 }
 
-// A segment validated on its problem, as a one-segment motion plan.
+// A segment validated on its problem, as a one-segment motion plan. It is first slowed to a
+// whole number of sample periods (RoundUpToPeriods: the limits it kept still hold), so that the
+// phases joined stay on the trajectory file's 1 ms grid and the samples validated here are the
+// ones written.
 MotionPlan SegmentPlan(const PlanningProblem& problem, std::string name,
                        SplineTrajectory trajectory, double rate,
                        const ValidationOptions& validation = {}) {
@@ -76,6 +79,7 @@ MotionPlan SegmentPlan(const PlanningProblem& problem, std::string name,
   MotionSegment segment;
   segment.name = std::move(name);
   segment.trajectory = std::move(trajectory);
+  RoundUpToPeriods(&segment.trajectory, rate);
   segment.samples = Sample(segment.trajectory, rate);
   segment.validation = ValidateTrajectory(problem, segment.samples, validation);
   segment.rcm_bound = problem.rcm_bound();
@@ -381,7 +385,19 @@ void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
   Progress(options, "near field", 0.7);
   const RigidTransform X_pre = far.ToolPose(x_pre);
   const Eigen::Vector3d u = X_pre.rotation().col(2);
-  const double along = (g.p_M_final - X_pre.translation()).dot(u);
+  // The final depth on the line the insertion moves the tip along (d3 alone: a straight line,
+  // the tool's axis for the nominal tool; a calibrated tool may lean off it, and its line passes
+  // within the RCM bound of the incision, not through it), by the placement's rule: the depth
+  // asked is the end face's from the RPE (or the ILM), not a point on the planned axis. From
+  // 50 µm before the ILM's level on it to 50 µm past the RPE's.
+  const Eigen::Vector3d w =
+      (far.ToolPose(Inserted(x_pre, 1e-3)).translation() - X_pre.translation()) / 1e-3;
+  const double entry_along = (g.p_M_ilm - X_pre.translation()).dot(w) / w.squaredNorm() - 50e-6;
+  const std::optional<double> final_depth =
+      FinalTipDepth(spec, *plan->model, X_pre.translation() + entry_along * w, w, u,
+                    g.retina_thickness + 100e-6, plan->tool.shaft_radius);
+  const double along = final_depth ? entry_along + *final_depth / w.norm()
+                                   : (g.p_M_final - X_pre.translation()).dot(u);
   const int steps = std::max(1, static_cast<int>(std::ceil(along / spec.step - 1e-9)));
   const Configuration x_final = Inserted(x_pre, along);
   const PlanningProblem near =
@@ -467,15 +483,22 @@ void PlanSubretinal(ProcedurePlan* plan, const DryRunOptions& options) {
     return Fail(plan, ProcedureStatus::kPlanFailed, "retract: " + plan->phases.back().plan.message);
   }
 
-  // The criteria, where the near field ends.
-  plan->subretinal_criteria =
-      EvaluateSubretinalInjection(g, *plan->model, near.ToolPose(x_final).translation());
+  // The criteria, where the trajectory puts the tip: the near field's last sample (the inject
+  // phase holds it there), its tool line by the calibrated arm and the stage, the end face
+  // measured on the scan's own surfaces.
+  const TrajectorySamples& near_samples = plan->phases[1].plan.segments.back().samples;
+  const RigidTransform X_MT = near.ToolPose(near_samples.q.col(near_samples.size() - 1));
+  plan->subretinal_criteria = EvaluateSubretinalInjection(spec, g, *plan->model, X_MT.translation(),
+                                                          X_MT.rotation().col(2), r_tip);
   const SubretinalCriteria& c = *plan->subretinal_criteria;
   if (!c.Met()) {
-    return Fail(plan, ProcedureStatus::kCriteriaNotMet,
-                fmt::format("the planned tip ends {:.1f} um from the target along the axis{}{}",
-                            c.depth_error * 1e6, c.in_retina ? "" : ", outside the retina",
-                            c.rpe_clearance > 0.0 ? "" : ", at or through the RPE"));
+    return Fail(
+        plan, ProcedureStatus::kCriteriaNotMet,
+        fmt::format("the planned tip's end face ends {:.1f} um {} the {} ({:.1f} um asked, "
+                    "{:.1f} um tolerated){}",
+                    c.depth_measured * 1e6, c.from_ilm ? "below" : "above",
+                    c.from_ilm ? "ILM" : "RPE", c.depth_asked * 1e6, c.depth_tolerance * 1e6,
+                    c.in_retina ? "" : ", not wholly in the retina"));
   }
   plan->status = ProcedureStatus::kPlanned;
   plan->message.clear();
@@ -1157,14 +1180,24 @@ nlohmann::ordered_json ProcedureReport(const ProcedurePlan& plan,
   }
   if (plan.subretinal_criteria) {
     const SubretinalCriteria& c = *plan.subretinal_criteria;
-    j["criteria"] = {{"depth_error_um", c.depth_error * 1e6},
-                     {"depth_tolerance_um", 5.0},
-                     {"lateral_error_um", c.lateral_error * 1e6},
-                     {"in_retina", c.in_retina},
-                     {"tip_rpe_clearance_um", c.rpe_clearance * 1e6},
-                     {"end_face_rpe_clearance_um", plan.rpe_clearance * 1e6},
-                     {"final_over_bridged_rpe", plan.final_over_bridged_rpe},
-                     {"met", c.Met() && plan.rpe_clearance > 0.0}};
+    // Unmeasured (no surface under the face): null.
+    const auto um = [](bool found, double metres) { return found ? Json(metres * 1e6) : Json(); };
+    j["criteria"] = {
+        {"depth_from", c.from_ilm ? "below_ilm" : "above_rpe"},
+        {"depth_asked_um", c.depth_asked * 1e6},
+        {"depth_measured_um", um(std::isfinite(c.depth_measured), c.depth_measured)},
+        {"depth_error_um", um(std::isfinite(c.depth_error), c.depth_error)},
+        {"depth_tolerance_um", c.depth_tolerance * 1e6},
+        {"lateral_error_um", c.lateral_error * 1e6},
+        {"in_retina", c.in_retina},
+        {"tip_M_mm", Mm(c.p_M_tip)},
+        {"axis_M", {c.z_M_tool.x(), c.z_M_tool.y(), c.z_M_tool.z()}},
+        {"tip_rpe_clearance_um", um(std::isfinite(c.rpe_clearance), c.rpe_clearance)},
+        {"end_face_rpe_clearance_um", um(c.end_face_rpe.found, c.end_face_rpe.distance)},
+        {"end_face_ilm_clearance_um", um(c.end_face_ilm.found, c.end_face_ilm.distance)},
+        {"near_field_end_face_rpe_clearance_um", plan.rpe_clearance * 1e6},
+        {"final_over_bridged_rpe", plan.final_over_bridged_rpe},
+        {"met", c.Met() && plan.rpe_clearance > 0.0}};
   } else if (plan.lens && plan.lens->swept.samples > 0) {
     const ProcedurePlan::LensGeometry& l = *plan.lens;
     j["criteria"] = {{"swept_fraction_of_reachable", l.swept.fraction()},

@@ -1,8 +1,11 @@
 #include "engine/procedures/procedure_plan.h"
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <functional>
 #include <iostream>
+#include <limits>
 #include <numbers>
 #include <random>
 #include <regex>
@@ -11,6 +14,7 @@
 #include <fmt/format.h>
 #include <gtest/gtest.h>
 
+#include "engine/planning/path_planner.h"
 #include "engine/procedures/procedure_execution.h"
 #include "geometry/calibration/calibrate.h"
 #include "geometry/kinematics/calibrated_arm.h"
@@ -24,6 +28,7 @@ namespace sclera {
 namespace {
 
 constexpr double kMm = 1e-3, kUm = 1e-6;
+constexpr double kInf = std::numeric_limits<double>::infinity();
 
 // A seeded synthetic posterior eye written as a recorded eye, `DIR/eye`; returns DIR.
 std::filesystem::path PosteriorEye(std::uint64_t seed, const std::string& name) {
@@ -168,6 +173,267 @@ TEST_P(SubretinalOnSeededEyes, PlansValidMotionsThatMeetTheCriteria) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Shards, SubretinalOnSeededEyes, testing::Range(0, 5));
+
+// A trajectory CSV's header and rows.
+std::vector<std::vector<double>> ReadCsv(const std::filesystem::path& file, std::string* header) {
+  std::ifstream in(file);
+  std::getline(in, *header);
+  std::vector<std::vector<double>> rows;
+  std::string line;
+  while (std::getline(in, line)) {
+    std::vector<double> row;
+    std::stringstream cells(line);
+    std::string cell;
+    while (std::getline(cells, cell, ',')) row.push_back(std::stod(cell));
+    rows.push_back(std::move(row));
+  }
+  return rows;
+}
+
+// Every shipped task (data/tasks/) dry-run as `sclera plan` runs it (LoadTaskFile, PlanProcedure,
+// WriteProcedureFiles): its trajectory file has one row per millisecond, every step exactly 1 ms
+// to the file's printed precision (the times printed to the microsecond), across the joins of
+// its phases and segments too.
+TEST(ShippedTasks, WriteOneRowPerMillisecond) {
+  std::vector<std::filesystem::path> tasks;
+  for (const auto& entry : std::filesystem::directory_iterator(test::DataDir() / "tasks")) {
+    if (entry.path().extension() == ".yaml") tasks.push_back(entry.path());
+  }
+  std::sort(tasks.begin(), tasks.end());
+  ASSERT_GE(tasks.size(), 2u);
+  for (const std::filesystem::path& file : tasks) {
+    SCOPED_TRACE(file.filename().string());
+    const TaskSpec task = LoadTaskFile(file, PlannerNames());
+    DryRunOptions options;
+    options.build_octree = false;
+    const std::unique_ptr<ProcedurePlan> plan = PlanProcedure(task, options);
+    ASSERT_EQ(plan->status, ProcedureStatus::kPlanned) << plan->message;
+    const std::filesystem::path dir = test::TempDir("shipped_" + file.stem().string());
+    WriteProcedureFiles(*plan, dir);
+    std::string header;
+    const std::vector<std::vector<double>> rows = ReadCsv(dir / "trajectory.csv", &header);
+    ASSERT_GT(rows.size(), 1000u);
+    EXPECT_EQ(rows.front()[0], 0.0);
+    int off_grid = 0;
+    for (std::size_t k = 1; k < rows.size(); ++k) {
+      const double step = rows[k][0] - rows[k - 1][0];
+      if (std::abs(step - 1e-3) > 0.5e-6) {
+        if (++off_grid <= 5) {
+          ADD_FAILURE() << "row " << k << " (t = " << rows[k][0] << " s): a step of " << step * 1e6
+                        << " us";
+        }
+      }
+    }
+    EXPECT_EQ(off_grid, 0) << "steps off the 1 ms grid of " << rows.size() - 1;
+    EXPECT_NEAR(rows.back()[0], 1e-3 * static_cast<double>(rows.size() - 1), 0.5e-6);
+  }
+}
+
+// The least distance between a tool's end face (the disc of radius r about `tip`, normal to
+// `axis`) and a height field z = f(x, y) of its frame, from the side where z < f (or z > f with
+// `below`), by brute force: the disc's points on rings and the surface's on a lattice, 1 µm
+// apart, every pair; then 0.1 µm apart about the nearest pair. Through the surface: minus how far
+// (along z) the face reaches past it. +∞ where f is undefined under the face.
+double BruteForceClearance(const std::function<double(double, double)>& f,
+                           const Eigen::Vector3d& tip, const Eigen::Vector3d& axis, double r,
+                           bool below) {
+  const double sign = below ? -1.0 : 1.0;
+  const Eigen::Vector3d n = axis.normalized();
+  const Eigen::Vector3d e1 = Eigen::Vector3d::UnitX().cross(n).normalized(), e2 = n.cross(e1);
+  const auto disc = [&](double step, const Eigen::Vector3d& about, double within) {
+    std::vector<Eigen::Vector3d> points;
+    const Eigen::Vector2d a((about - tip).dot(e1), (about - tip).dot(e2));
+    for (double u = a.x() - within; u <= a.x() + within; u += step) {
+      for (double v = a.y() - within; v <= a.y() + within; v += step) {
+        if (std::hypot(u, v) <= r) points.push_back(tip + u * e1 + v * e2);
+      }
+    }
+    for (int k = 0; k < 720; ++k) {  // the rim
+      const Eigen::Vector3d p =
+          tip + r * (std::cos(k * M_PI / 360) * e1 + std::sin(k * M_PI / 360) * e2);
+      if ((p - about).norm() <= within * std::sqrt(2.0)) points.push_back(p);
+    }
+    return points;
+  };
+  const std::vector<Eigen::Vector3d> face = disc(1e-6, tip, r);
+  double gap = kInf;
+  for (const Eigen::Vector3d& p : face) {
+    const double z = f(p.x(), p.y());
+    if (std::isfinite(z)) gap = std::min(gap, sign * (z - p.z()));
+  }
+  if (!std::isfinite(gap) || gap <= 0.0) return gap;
+  const auto surface = [&](double step, double x0, double x1, double y0, double y1) {
+    std::vector<Eigen::Vector3d> points;
+    for (double x = x0; x <= x1; x += step) {
+      for (double y = y0; y <= y1; y += step) {
+        const double z = f(x, y);
+        if (std::isfinite(z)) points.push_back(Eigen::Vector3d(x, y, z));
+      }
+    }
+    return points;
+  };
+  const double reach = r + gap + 1e-6;
+  double best = gap;
+  Eigen::Vector3d best_face = tip, best_surface = tip;
+  const auto pairs = [&](const std::vector<Eigen::Vector3d>& a,
+                         const std::vector<Eigen::Vector3d>& b) {
+    for (const Eigen::Vector3d& p : a) {
+      for (const Eigen::Vector3d& q : b) {
+        const double d = (p - q).squaredNorm();
+        if (d < best * best) {
+          best = std::sqrt(d);
+          best_face = p;
+          best_surface = q;
+        }
+      }
+    }
+  };
+  pairs(face, surface(1e-6, tip.x() - reach, tip.x() + reach, tip.y() - reach, tip.y() + reach));
+  const Eigen::Vector3d s0 = best_surface, f0 = best_face;
+  pairs(disc(0.1e-6, f0, 2e-6),
+        surface(0.1e-6, s0.x() - 2e-6, s0.x() + 2e-6, s0.y() - 2e-6, s0.y() + 2e-6));
+  return best;
+}
+
+// A scan's segmented surface as a height field of its grid frame A: bilinear where all four
+// nodes of the square hold it.
+std::function<double(double, double)> ScanSurface(const GeometricScan& scan,
+                                                  const std::string& label) {
+  const GeometricSurface* s = scan.Find(label);
+  const LateralGrid grid = scan.grid;
+  const std::vector<float> z = s != nullptr ? s->z : std::vector<float>{};
+  return [grid, z](double x, double y) {
+    if (z.empty()) return kInf;
+    const double fx = (x - grid.x0) / grid.dx, fy = (y - grid.y0) / grid.dy;
+    const auto i = static_cast<std::int64_t>(std::floor(fx));
+    const auto j = static_cast<std::int64_t>(std::floor(fy));
+    if (i < 0 || j < 0 || i + 1 >= grid.nx || j + 1 >= grid.ny) return kInf;
+    const double u = fx - i, v = fy - j;
+    const auto at = [&](std::int64_t a, std::int64_t b) { return double{z[grid.Index(a, b)]}; };
+    const double h = (1 - v) * ((1 - u) * at(i, j) + u * at(i + 1, j)) +
+                     v * ((1 - u) * at(i, j + 1) + u * at(i + 1, j + 1));
+    return std::isfinite(h) ? h : kInf;
+  };
+}
+
+// Seeded synthetic posterior eyes at three pixel sizes, each dry-run and its files written: the
+// report's final tip is the trajectory's (the CSV's row where the near field ends, the deepest
+// insertion, its joints through the calibrated arm here), its end face's clearance to the scan's
+// RPE is what a brute-force measurement of that tip finds on the scan's segmented surface, its
+// depth error and `met` follow from it, and the phantom's true RPE lies where the report says
+// within the segmentation's accuracy (two depth pixels), the face above it.
+TEST(Subretinal, TheReportAgreesWithTheTrajectoryAndTheTruth) {
+  struct Case {
+    std::uint64_t seed;
+    std::array<std::int64_t, 3> size;
+  };
+  const std::vector<Case> cases = {{7101, {128, 32, 384}}, {7102, {128, 32, 384}},
+                                   {7103, {96, 24, 512}},  {7104, {96, 24, 512}},
+                                   {7105, {160, 40, 320}}, {7106, {160, 40, 320}}};
+  double worst_agreement = 0.0, least_truth = kInf, most_truth = -kInf;
+  int compared = 0;
+  for (const Case& c : cases) {
+    SCOPED_TRACE(fmt::format("seed {}, {}x{}x{}", c.seed, c.size[0], c.size[1], c.size[2]));
+    PhantomOptions po;
+    po.kind = EyeKind::kPosterior;
+    po.seed = c.seed;
+    po.size = c.size;
+    const Phantom phantom = MakePhantom(po);
+    const std::filesystem::path dir = test::TempDir(fmt::format("agree_{}", c.seed));
+    WritePhantomEye(phantom, dir / "eye", "seeded posterior eye");
+    std::mt19937_64 rng(c.seed);
+    std::uniform_real_distribution<double> azimuth(0.0, 360.0), from_limbus(3.0, 4.0),
+        lateral(-1.0, 1.0);
+    const double x = lateral(rng), y = lateral(rng);
+    const TaskSpec task = Task(TaskText(dir / "eye", test::Iriss2RobotFile(), azimuth(rng),
+                                        from_limbus(rng), x, y, "0.1 mm/s"),
+                               fmt::format("agree_{}", c.seed));
+    DryRunOptions options;
+    options.build_octree = false;
+    const std::unique_ptr<ProcedurePlan> plan = PlanProcedure(task, options);
+    if (!plan->subretinal_criteria) {
+      std::cout << "seed " << c.seed << " not planned: " << plan->message << "\n";
+      continue;
+    }
+    WriteProcedureFiles(*plan, dir / "plan");
+    std::ifstream report_file(dir / "plan" / "report.json");
+    const nlohmann::json report = nlohmann::json::parse(report_file);
+    const nlohmann::json& criteria = report["criteria"];
+    std::string header;
+    const std::vector<std::vector<double>> rows = ReadCsv(dir / "plan" / "trajectory.csv", &header);
+    ASSERT_GT(rows.size(), 10u);
+    // The near field ends at the deepest insertion (d3, column 3), and the tip stays there
+    // while the plunger moves.
+    std::size_t last = 0;
+    for (std::size_t k = 1; k < rows.size(); ++k) {
+      if (rows[k][3] > rows[last][3]) last = k;
+    }
+    ASSERT_LT(last + 1, rows.size());
+    const std::vector<double>& row = rows[last];
+    const JointVector q(row[1] * M_PI / 180, row[2] * M_PI / 180, row[3] * 1e-3,
+                        row[4] * M_PI / 180);
+    ASSERT_FALSE(plan->stage_dofs);  // no stage columns: the stage at home
+    const RigidTransform X_MT = plan->arm->ToolPoseInM(q, plan->arm->stage_home());
+    const Eigen::Vector3d tip = X_MT.translation(), axis = X_MT.rotation().col(2);
+    // The report's tip and axis are this row's.
+    const Eigen::Vector3d reported(criteria["tip_M_mm"][0].get<double>() * kMm,
+                                   criteria["tip_M_mm"][1].get<double>() * kMm,
+                                   criteria["tip_M_mm"][2].get<double>() * kMm);
+    EXPECT_LT((reported - tip).norm(), 0.01 * kUm);
+    // The file's own tool line (columns 6–8) is this tip to its printed precision.
+    EXPECT_LT((Eigen::Vector3d(row[6], row[7], row[8]) * kMm - tip).norm(), 0.01 * kUm);
+    EXPECT_NEAR(criteria["axis_M"][2].get<double>(), axis.z(), 1e-9);
+    // The end face against the scan's RPE, measured here on its own.
+    const double r = plan->tool.shaft_radius;
+    const RigidTransform X_AM = plan->model->scan().X_MA.inverse();
+    const double rpe = BruteForceClearance(ScanSurface(plan->model->scan(), "rpe"), X_AM * tip,
+                                           X_AM.rotation() * axis, r, false);
+    const double ilm = BruteForceClearance(ScanSurface(plan->model->scan(), "ilm"), X_AM * tip,
+                                           X_AM.rotation() * axis, r, true);
+    ASSERT_TRUE(std::isfinite(rpe) && std::isfinite(ilm));
+    const double reported_rpe = criteria["end_face_rpe_clearance_um"].get<double>() * kUm;
+    const double reported_ilm = criteria["end_face_ilm_clearance_um"].get<double>() * kUm;
+    // The brute force overstates by at most its sampling (0.1 µm); the report's 0.05 µm.
+    EXPECT_NEAR(reported_rpe, rpe, 0.3 * kUm);
+    EXPECT_NEAR(reported_ilm, ilm, 0.3 * kUm);
+    worst_agreement = std::max(worst_agreement, std::abs(reported_rpe - rpe));
+    // The depth error and the verdict from that.
+    const double asked = task.subretinal_injection->above_rpe;
+    EXPECT_NEAR(criteria["depth_asked_um"].get<double>() * kUm, asked, 1e-12);
+    EXPECT_NEAR(criteria["depth_error_um"].get<double>() * kUm, std::abs(rpe - asked), 0.3 * kUm);
+    const bool met =
+        std::abs(rpe - asked) <= 5 * kUm && rpe > 0.0 && ilm > 0.0 && plan->rpe_clearance > 0.0;
+    if (std::abs(std::abs(rpe - asked) - 5 * kUm) > 0.3 * kUm) {
+      EXPECT_EQ(criteria["met"].get<bool>(), met);
+    }
+    EXPECT_EQ(criteria["met"].get<bool>(), plan->status == ProcedureStatus::kPlanned);
+    // The truth: the face's clearance to the phantom's true RPE (in M).
+    const double truth = BruteForceClearance(
+        [&](double px, double py) {
+          const double z = TrueDepth(phantom, "rpe", px, py);
+          return std::isfinite(z) ? z : kInf;
+        },
+        tip, axis, r, false);
+    ASSERT_TRUE(std::isfinite(truth));
+    const double pixel = 2.5 * kMm / static_cast<double>(c.size[2]);
+    EXPECT_GT(truth, 0.0);
+    EXPECT_NEAR(truth, reported_rpe, 2 * pixel);
+    least_truth = std::min(least_truth, truth - reported_rpe);
+    most_truth = std::max(most_truth, truth - reported_rpe);
+    ++compared;
+    std::cout << fmt::format(
+        "seed {} ({}x{}x{}, {:.1f} um depth pixels): {} asked {:.1f} um, report {:.2f} um, "
+        "measured here {:.2f} um, true RPE {:.2f} um, ILM {:.1f} um\n",
+        c.seed, c.size[0], c.size[1], c.size[2], pixel * 1e6, std::string(ToString(plan->status)),
+        asked * 1e6, reported_rpe * 1e6, rpe * 1e6, truth * 1e6, reported_ilm * 1e6);
+  }
+  EXPECT_GE(compared, 4);
+  RecordProperty("worst_agreement_um", std::to_string(worst_agreement * 1e6));
+  RecordProperty("true_minus_report_um",
+                 fmt::format("[{:.2f}, {:.2f}]", least_truth * 1e6, most_truth * 1e6));
+  std::cout << fmt::format("agreement within {:.2g} um; true RPE − report in [{:.2f}, {:.2f}] um\n",
+                           worst_agreement * 1e6, least_truth * 1e6, most_truth * 1e6);
+}
 
 // A robot whose insertion stops at 15 mm cannot reach the fundus from the pars plana: the dry
 // run ends before any planning, saying by how much.
