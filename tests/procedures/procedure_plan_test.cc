@@ -493,6 +493,34 @@ TEST(Subretinal, PlansWithACalibratedArmAndTheStage) {
   }
   ASSERT_TRUE(plan->subretinal_criteria.has_value());
   EXPECT_TRUE(plan->subretinal_criteria->Met());
+  // The criteria judge the trajectory's final tip — the written file's deepest row (where the
+  // near field ends), its joints and stage through the calibrated arm here — which a calibrated
+  // tool puts off the planned axis, and its end face's clearance is the scan's RPE's there.
+  {
+    WriteProcedureFiles(*plan, dir / "plan");
+    std::string header;
+    const std::vector<std::vector<double>> rows = ReadCsv(dir / "plan" / "trajectory.csv", &header);
+    ASSERT_TRUE(header.find("stage_x_mm") != std::string::npos) << header;
+    std::size_t last = 0;
+    for (std::size_t k = 1; k < rows.size(); ++k) {
+      if (rows[k][3] > rows[last][3]) last = k;
+    }
+    const std::vector<double>& row = rows[last];
+    const RigidTransform X_MT = plan->arm->ToolPoseInM(
+        JointVector(row[1] * M_PI / 180, row[2] * M_PI / 180, row[3] * 1e-3, row[4] * M_PI / 180),
+        Eigen::Vector3d(row[6], row[7], row[8]) * kMm);
+    const SubretinalCriteria& c = *plan->subretinal_criteria;
+    EXPECT_LT((c.p_M_tip - X_MT.translation()).norm(), 0.01 * kUm);
+    const double off_plan = (X_MT.translation() - plan->subretinal->p_M_final).norm();
+    RecordProperty("final_tip_off_the_planned_point_um", std::to_string(off_plan * 1e6));
+    const RigidTransform X_AM = plan->model->scan().X_MA.inverse();
+    const double rpe = BruteForceClearance(
+        ScanSurface(plan->model->scan(), "rpe"), X_AM * X_MT.translation(),
+        X_AM.rotation() * X_MT.rotation().col(2), plan->tool.shaft_radius, false);
+    EXPECT_NEAR(c.end_face_rpe.distance, rpe, 0.3 * kUm);
+    EXPECT_NEAR(c.depth_error, std::abs(rpe - c.depth_asked), 0.3 * kUm);
+    EXPECT_LE(std::abs(rpe - c.depth_asked), 5 * kUm);
+  }
 
   // Executed on the simulated robot, the stage docked where the plan begins and moved as it
   // plans: completed, the tip within its bound, every measured sample's tool line within the
