@@ -90,7 +90,8 @@ void ForEachRow(const Volume& volume, const Grid& g, const Body& body, std::int6
 struct Levels {
   double background = 0.0;  // 25th percentile of the voxels: the noise floor of fluid and shadow
   double bright = 0.0;      // 99th percentile of the A-scans' maxima
-  double threshold = 0.0;   // a surface sample of the tool is at least this bright
+  double threshold = 0.0;   // a seed of the tool's surface is at least this bright
+  double low = 0.0;         // the tool's surface grows from its seeds through samples this bright
   double lit = 0.0;         // a sample brighter than this is not in a shadow
   double faint = 0.0;       // no sample in a total shadow is as bright as this
   double fit_floor = 0.0;   // samples above this enter the sub-voxel peak fit
@@ -135,6 +136,7 @@ Levels MeasureLevels(const Volume& volume, const Grid& g, const ToolLocalization
   levels.bright = Quantile(&maxima, 0.99);
   const double height = levels.bright - levels.background;
   levels.threshold = levels.background + options.threshold_fraction * height;
+  levels.low = levels.background + options.low_threshold_fraction * height;
   levels.lit = levels.background + 0.2 * (levels.threshold - levels.background);
   levels.faint = levels.background + 0.5 * (levels.threshold - levels.background);
   levels.fit_floor = levels.background + 0.25 * height;
@@ -218,7 +220,7 @@ template <typename T>
 SurfaceSample FindSurface(const T* a, const Grid& g, const Levels& levels, std::int64_t gap,
                           std::int64_t length, std::int64_t max_extent, double max_lit_fraction,
                           std::int64_t half_window) {
-  const auto bright = [&](std::int64_t k) { return static_cast<double>(a[k]) >= levels.threshold; };
+  const auto bright = [&](std::int64_t k) { return static_cast<double>(a[k]) >= levels.low; };
   // Whether the `length` samples from `begin` are dark; a window cut short by the bottom of the
   // depth range is not judged.
   const auto dark = [&](std::int64_t begin, std::int64_t count) {
@@ -300,14 +302,17 @@ SurfaceMap MapSurfaces(const Volume& volume, const Grid& g, const Levels& levels
 }
 
 // The tool's A-scans: the largest 8-connected set of A-scans whose surface is in total shadow
-// (neighbours differing in depth by at most `max_step` samples) and that is `narrow` (no wider
+// (neighbours differing in depth by at most `max_step` samples), grown from a seed at least
+// `seed_level` bright (hysteresis: the grazing sides of the shaft and peaks that fall between
+// two depth samples are fainter than its top), and that is `narrow` (no wider
 // than the tool: a tissue layer over fluid is in total shadow where nothing lies beneath it in
 // range, over a wide area), grown by `rim` rings of neighbouring A-scans with any surface (the
 // edges, where the point-spread function brings in the tissue beside the shadow). Returns the
 // lateral indices (ia, ib).
 template <typename Narrow>
 std::vector<std::array<std::int64_t, 2>> ToolComponent(const SurfaceMap& map, double max_step,
-                                                       int rim, const Narrow& narrow) {
+                                                       int rim, double seed_level,
+                                                       const Narrow& narrow) {
   std::vector<int> label(map.samples.size(), -1);
   std::vector<std::array<std::int64_t, 2>> best, current, stack;
   const auto has = [&](std::int64_t a, std::int64_t b) {
@@ -322,7 +327,9 @@ std::vector<std::array<std::int64_t, 2>> ToolComponent(const SurfaceMap& map, do
   int next = 0;
   for (std::int64_t ib = 0; ib < map.nb; ++ib) {
     for (std::int64_t ia = 0; ia < map.na; ++ia) {
-      if (label[index(ia, ib)] >= 0 || !core(ia, ib)) continue;
+      if (label[index(ia, ib)] >= 0 || !core(ia, ib) || map.at(ia, ib).amplitude < seed_level) {
+        continue;
+      }
       current.clear();
       stack.assign(1, {ia, ib});
       label[index(ia, ib)] = next;
@@ -785,6 +792,94 @@ double EstimateTip(const Cloud& cloud, const Cylinder& cyl, const Eigen::Vector3
   return CumulativePercentageEnd(s_all, options.tip_window, weights);
 }
 
+// Where the tip lies along the fitted cylinder's axis by the A-scans near the end: an A-scan
+// whose beam enters the (infinite) cylinder at axial coordinate s meets the shaft if and only if
+// s ≤ s_tip (for a tip deeper than the shaft, the beam enters at its chord's least s, and the
+// flat end faces away from it). Each A-scan whose beam enters the cylinder on its beam-facing
+// side within the depth range is a hit when its surface lies where the cylinder predicts, a miss
+// otherwise; the split along s that the fewest of them contradict brackets the tip. However
+// coarse the lateral grid, the tip lies in that bracket.
+struct TipBracket {
+  bool valid = false;
+  double lo = kNaN, hi = kNaN;  // last hit, first miss beyond it [m, along the axis from cyl.c]
+  int contradictions = 0;
+};
+
+template <typename T>
+TipBracket BracketTip(const Volume& volume, const Grid& g, const SurfaceMap& map,
+                      const Levels& levels, const Cylinder& cyl, double s_end, double window,
+                      double half_amplitude, const ToolLocalizationOptions& options) {
+  TipBracket out;
+  if (!(cyl.a.z() > 0.0)) return out;  // the end faces the beam: the chord rule does not hold
+  const double r = options.shaft_radius;
+  const Eigen::Vector3d beam = volume.directions().col(g.depth).normalized();
+  const double depth_margin = std::max(3.0, 20e-6 / g.dd);
+  const double tolerance = std::max(3.0 * g.dd, 2.0 * options.feature_distance);
+  constexpr double kTopArc = 0.6;  // [rad]: cos³ of it, the return's fall, is −4.9 dB
+  const T* data = volume.voxels<T>().data();
+  std::vector<std::pair<double, bool>> samples;  // (s, hit)
+  for (std::int64_t ib = 0; ib < g.nb; ++ib) {
+    for (std::int64_t ia = 0; ia < g.na; ++ia) {
+      const Eigen::Vector3d p0 =
+          volume.IndexToM(VolumeIndex(g, static_cast<double>(ia), static_cast<double>(ib), 0.0));
+      Eigen::Vector3d q;
+      if (!IntersectCylinder(cyl, r, p0, beam, &q)) continue;
+      const double s = (q - cyl.c).dot(cyl.a);
+      if (std::abs(s - s_end) > window) continue;
+      const double k = (q - p0).dot(beam) / g.dd;
+      if (k < depth_margin || k > static_cast<double>(g.nd - 1) - depth_margin) continue;
+      // Near the top of the shaft only: toward its grazing sides the return fades.
+      if (std::abs(SignedArcAngle(cyl, q)) > kTopArc) continue;
+      const SurfaceSample& found = map.at(ia, ib);
+      const bool hit = std::isfinite(found.k) && std::abs(found.k - k) * g.dd <= tolerance &&
+                       found.amplitude >= std::max(levels.low, half_amplitude);
+      if (!hit) {
+        // A miss only where the beam is seen to pass the place of the shaft: something lit
+        // beneath it. A shaft hidden under the iris, or beneath the range's fluid, is no miss.
+        const T* column = data + ia * g.sa + ib * g.sb;
+        const auto first = static_cast<std::int64_t>(std::ceil(k + tolerance / g.dd));
+        // Not in total shadow: more than the two outliers the tool's shadow may hold.
+        int lit = 0;
+        for (std::int64_t j = std::max<std::int64_t>(first, 0); j < g.nd && lit < 3; ++j) {
+          lit += static_cast<double>(column[j * g.sd]) >= levels.faint;
+        }
+        // Or a thin tissue surface just above where the shaft would be: a shaft that went on
+        // would lie inside that tissue (the tip resting on the lens, near the retina).
+        const bool tissue_above = std::isfinite(found.k) && found.k < k - tolerance / g.dd &&
+                                  found.k >= k - (2.0 * r + tolerance) / g.dd;
+        if (lit < 3 && !tissue_above) continue;
+      }
+      samples.emplace_back(s, hit);
+    }
+  }
+  if (samples.size() < 2) return out;
+  std::sort(samples.begin(), samples.end());
+  // errors(j): hits at or after j plus misses before j; the split j has hits before, misses after.
+  int hits_after = 0;
+  for (const auto& [s, hit] : samples) hits_after += hit;
+  int misses_before = 0, best = std::numeric_limits<int>::max();
+  std::size_t best_j = 0;
+  for (std::size_t j = 0; j <= samples.size(); ++j) {
+    const int errors = hits_after + misses_before;
+    if (errors < best) {
+      best = errors;
+      best_j = j;
+    }
+    if (j == samples.size()) break;
+    if (samples[j].second) {
+      --hits_after;
+    } else {
+      ++misses_before;
+    }
+  }
+  if (best_j == 0 || best_j == samples.size()) return out;  // no hit, or no miss beyond the hits
+  out.valid = true;
+  out.lo = samples[best_j - 1].first;
+  out.hi = samples[best_j].first;
+  out.contradictions = best;
+  return out;
+}
+
 template <typename T>
 ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& options) {
   ToolLocalization out;
@@ -816,7 +911,7 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
     }
     return std::sqrt(FitLineByPca(p).variances[1]) <= options.shaft_radius;
   };
-  const auto members = ToolComponent(map, max_step, 2, narrow);
+  const auto members = ToolComponent(map, max_step, 2, levels.threshold, narrow);
   if (members.size() < 5) {
     out.status = ToolLocalizationStatus::kNoTool;
     out.message = "no connected specular surface in total shadow beneath (threshold " +
@@ -930,6 +1025,9 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
         on_shaft_at_boundary.end()) {
       out.status = ToolLocalizationStatus::kTipNotVisible;
       out.message = "the tool cloud touches the volume boundary at both ends";
+      out.z_M_tool = shaft.cyl.a.z() >= 0.0 ? shaft.cyl.a : Eigen::Vector3d(-shaft.cyl.a);
+      out.p_M_axis = shaft.cyl.c;
+      out.point_count = shaft.count;
       return out;
     }
     // No end at the boundary: instruments reach into the eye from above, so the tip is deeper.
@@ -949,9 +1047,60 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
     shaft = std::move(refined);
     end = EstimateTip(cloud, shaft.cyl, beam, db_per_unit, options);
   }
-  if (!std::isfinite(end)) {
-    out.status = ToolLocalizationStatus::kTooFewPoints;
-    out.message = "fewer than three points within the tip window";
+  // The A-scans beyond the last point bracket the tip: a check on the cumulative-percentage
+  // estimate (which extrapolates from few points on a coarse grid), and the estimate where that
+  // has too few points.
+  double s_last = -std::numeric_limits<double>::infinity();
+  for (std::size_t i = 0; i < cloud.p_M.size(); ++i) {
+    if (shaft.keep[i]) s_last = std::max(s_last, (cloud.p_M[i] - shaft.cyl.c).dot(shaft.cyl.a));
+  }
+  const double horizontal = std::sqrt(std::max(0.0, 1.0 - shaft.cyl.a.z() * shaft.cyl.a.z()));
+  const double spacing = std::max(volume.spacing(g.lateral[0]), volume.spacing(g.lateral[1]));
+  const double window = options.tip_window + 3.0 * spacing / std::max(horizontal, 0.2);
+  // Half the shaft's specular amplitude near its top, away from the tip: the half-amplitude
+  // contour of the rim blurred by the lateral point-spread function is the rim.
+  double half_amplitude = levels.low;
+  {
+    std::vector<double> top;
+    for (std::size_t i = 0; i < cloud.p_M.size(); ++i) {
+      if (!shaft.keep[i] || !std::isfinite(cloud.amplitude[i])) continue;
+      if ((cloud.p_M[i] - shaft.cyl.c).dot(shaft.cyl.a) > s_last - 2.0 * options.lateral_resolution)
+        continue;
+      if (std::abs(SignedArcAngle(shaft.cyl, cloud.p_M[i])) > 0.6) continue;
+      top.push_back(cloud.amplitude[i]);
+    }
+    if (!top.empty()) half_amplitude = Quantile(&top, 0.5) - 6.02 / db_per_unit;
+  }
+  const TipBracket bracket =
+      BracketTip<T>(volume, g, map, levels, shaft.cyl, std::isfinite(end) ? end : s_last, window,
+                    half_amplitude, options);
+  std::string tip_note;
+  if (bracket.valid) {
+    // The lateral point-spread function carries the rim's return into A-scans just beyond it.
+    // Where the A-scans near the tip lie farther apart than the lateral resolution, the points
+    // in the tip window are too few and too uneven for the cumulative percentage (it assumes them
+    // spread evenly), and the bracket's middle is the better estimate; finer, the cumulative
+    // percentage is, unless it falls outside the bracket by more than the blur of the rim.
+    const double blur = 1.7 * options.lateral_resolution;
+    const bool coarse = bracket.hi - bracket.lo > options.lateral_resolution;
+    if (!std::isfinite(end) || coarse || end < bracket.lo - blur || end > bracket.hi + blur) {
+      tip_note = std::isfinite(end) && !coarse
+                     ? "; tip from the A-scans' bracket (the cumulative percentage fell outside it)"
+                     : "; tip from the A-scans' bracket";
+      end = 0.5 * (bracket.lo + bracket.hi);
+    }
+    out.tip_uncertainty = (bracket.hi - bracket.lo) / std::sqrt(12.0);
+  }
+  out.z_M_tool = shaft.cyl.a;
+  out.p_M_axis = shaft.cyl.c;
+  if (!bracket.valid && (shaft.cyl.a.z() > 0.0 || !std::isfinite(end))) {
+    // Nothing beyond the cloud's end shows the beam passing where the shaft would continue:
+    // the shaft may go on hidden (under the iris, or over fluid to the bottom of the range).
+    out.status = ToolLocalizationStatus::kTipNotVisible;
+    out.point_count = shaft.count;
+    out.message =
+        "no A-scan beyond the shaft's end shows the beam passing where the shaft would "
+        "go on: the tip may be hidden (under the iris, or with nothing beneath in range)";
     return out;
   }
   // A cylinder explaining a small part of the cloud has settled on something else.
@@ -969,7 +1118,7 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
   out.point_count = shaft.count;
   out.rms_residual = shaft.rms;
   out.message = std::to_string(shaft.count) + " of " + std::to_string(cloud.p_M.size()) +
-                " points fitted, rms " + std::to_string(shaft.rms * 1e6) + " µm" + note;
+                " points fitted, rms " + std::to_string(shaft.rms * 1e6) + " µm" + note + tip_note;
   return out;
 }
 
@@ -990,6 +1139,12 @@ ToolLocalization LocalizeTool(const Volume& volume, const ToolLocalizationOption
           options.tip_window, "a positive length [m]");
   require(options.threshold_fraction > 0.0 && options.threshold_fraction < 1.0,
           "threshold_fraction", options.threshold_fraction, "a fraction in (0, 1)");
+  require(options.low_threshold_fraction > 0.0 &&
+              options.low_threshold_fraction <= options.threshold_fraction,
+          "low_threshold_fraction", options.low_threshold_fraction,
+          "a fraction in (0, threshold_fraction]");
+  require(options.lateral_resolution > 0.0 && std::isfinite(options.lateral_resolution),
+          "lateral_resolution", options.lateral_resolution, "a positive length [m]");
   require(options.shadow_gap >= 0.0 && std::isfinite(options.shadow_gap), "shadow_gap",
           options.shadow_gap, "a non-negative length [m]");
   require(options.shadow_length > 0.0 && std::isfinite(options.shadow_length), "shadow_length",
@@ -1011,15 +1166,34 @@ ToolLocalization LocalizeTool(const Volume& volume, const ToolLocalizationOption
   if (volume.voxel_count() == 0) {
     throw std::invalid_argument("LocalizeTool: the volume is empty");
   }
-  switch (volume.type()) {
-    case VoxelType::kUInt8:
-      return Localize<std::uint8_t>(volume, options);
-    case VoxelType::kUInt16:
-      return Localize<std::uint16_t>(volume, options);
-    case VoxelType::kFloat32:
-      return Localize<float>(volume, options);
+  const auto localize = [&](const ToolLocalizationOptions& o) {
+    switch (volume.type()) {
+      case VoxelType::kUInt8:
+        return Localize<std::uint8_t>(volume, o);
+      case VoxelType::kUInt16:
+        return Localize<std::uint16_t>(volume, o);
+      case VoxelType::kFloat32:
+        return Localize<float>(volume, o);
+    }
+    return ToolLocalization{};
+  };
+  // First the surface above the threshold alone; where that finds no tool, or too little of
+  // one, the surface grown down to the low threshold (a coarse axial grid, a faint shaft).
+  ToolLocalizationOptions strict = options;
+  strict.low_threshold_fraction = options.threshold_fraction;
+  ToolLocalization first = localize(strict);
+  if (first.status == ToolLocalizationStatus::kOk ||
+      first.status == ToolLocalizationStatus::kTipNotVisible ||
+      options.low_threshold_fraction == options.threshold_fraction) {
+    return first;
   }
-  return {};
+  ToolLocalization second = localize(options);
+  if (second.status == ToolLocalizationStatus::kOk ||
+      second.status == ToolLocalizationStatus::kTipNotVisible) {
+    second.message += "; surface grown to the low threshold";
+    return second;
+  }
+  return first;
 }
 
 }  // namespace sclera

@@ -19,7 +19,8 @@ enum class ToolLocalizationStatus {
   kNoTool,         ///< no bright, shadow-casting specular surface in the volume
   kTooFewPoints,   ///< a candidate surface, but fewer than `min_points` usable points
   kDegenerateFit,  ///< the cylinder fit did not converge or the cloud has no length
-  kTipNotVisible,  ///< the cloud touches the volume boundary at both ends
+  kTipNotVisible,  ///< the shaft leaves the volume at both ends, or nothing beyond its end shows
+                   ///< that it ends there (hidden under the iris, beyond the depth range)
 };
 
 /// "ok", "no_tool", "too_few_points", "degenerate_fit", "tip_not_visible".
@@ -37,6 +38,12 @@ struct ToolLocalizationOptions {
   /// percentile: the noise floor of the fluid) and the bright level (the 99th percentile of
   /// the A-scans' maxima). In (0, 1).
   double threshold_fraction = 0.6;
+  /// The tool's surface grows from samples above the threshold through connected A-scans in total
+  /// shadow whose surface is at least this bright, as the same kind of fraction (hysteresis):
+  /// the shaft's grazing sides return less (the specular return falls with the facing), and a peak
+  /// that falls between two depth samples of a coarse axial grid shows below its height. In
+  /// (0, threshold_fraction].
+  double low_threshold_fraction = 0.35;
   /// A candidate surface point must be dark beneath it (the tool's shadow) from `shadow_gap`
   /// to `shadow_gap + shadow_length` below it [m]: at most `max_lit_fraction` of those samples
   /// brighter than the background by a fifth of the threshold's height. Points without that
@@ -62,8 +69,13 @@ struct ToolLocalizationOptions {
   /// tip estimate; 0 picks 48 dB over the voxel type's full scale for integer volumes (the
   /// Telesto display range) and 1 dB per unit for float volumes.
   double decibels_per_unit = 0.0;
-  /// Fewest points of the tool cloud for a fit.
-  int min_points = 40;
+  /// Lateral resolution of the scanner (FWHM of the point-spread function) [m]: how far beyond
+  /// the tip's rim its return still shows.
+  double lateral_resolution = 25e-6;
+  /// Fewest points of the tool cloud for a fit. A cylinder of known radius has four degrees of
+  /// freedom; the points must also span two B-scans and two A-scans of each (else the axis' tilt
+  /// out of a single B-scan is not observable: status kDegenerateFit).
+  int min_points = 10;
   /// Gauss–Newton (Levenberg–Marquardt) iterations per fit, at most.
   int max_iterations = 100;
 };
@@ -73,8 +85,15 @@ struct ToolLocalization {
   ToolLocalizationStatus status = ToolLocalizationStatus::kNoTool;
   /// Distal end of the tool's centerline [m] (valid when status is kOk).
   Eigen::Vector3d p_M_tip = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
-  /// Unit axis from the shaft toward the tip (valid when status is kOk).
+  /// Unit axis from the shaft toward the tip (valid when status is kOk, and when it is
+  /// kTipNotVisible: then oriented toward depth, as instruments reach in from above).
   Eigen::Vector3d z_M_tool = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+  /// A point of the fitted centerline [m] (valid when z_M_tool is).
+  Eigen::Vector3d p_M_axis = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+  /// Standard uncertainty of the tip along the axis from the lateral sampling [m]: the tip lies
+  /// between the last A-scan that meets the shaft and the first beyond it that does not; the
+  /// gap between them over √12 (a uniform distribution). Valid when status is kOk.
+  double tip_uncertainty = std::numeric_limits<double>::quiet_NaN();
   /// The shaft radius the cylinder was fitted with (ToolLocalizationOptions::shaft_radius) [m].
   double shaft_radius = std::numeric_limits<double>::quiet_NaN();
   /// RMS distance of the fitted points from the cylinder's surface [m].
