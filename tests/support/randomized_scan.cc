@@ -279,8 +279,9 @@ ScanConditions SampleScanConditions(std::uint64_t seed, EyeKind kind, ToolMode m
   }
   c.size = {nx, ny, nd};
   c.field_of_view = {nx * c.lateral_pixel, ny * c.bscan_spacing, nd * c.axial_pixel};
-  c.shrunk = (c.field_of_view - c.drawn_field_of_view).cwiseAbs().maxCoeff() >
-             std::max(c.lateral_pixel, c.bscan_spacing);
+  // Rounding to whole pixels moves the field by under a pixel; the limits, by more.
+  const Eigen::Vector3d pixel(c.lateral_pixel, c.bscan_spacing, c.axial_pixel);
+  c.shrunk = ((c.drawn_field_of_view - c.field_of_view).array() > pixel.array()).any();
   c.voxel_type = std::array<VoxelType, 3>{VoxelType::kUInt8, VoxelType::kUInt16,
                                           VoxelType::kFloat32}[draw.Integer(0, 2)];
   c.depth_fastest = draw.Chance(0.5);
