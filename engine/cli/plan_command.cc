@@ -71,8 +71,8 @@ int RunPlan(const PlanCliOptions& o, std::ostream& out, std::ostream& err) {
       out << fmt::format(
           "  criteria: depth error {:+.2f} um (within 5 um: {}), lateral {:.2f} um, in the "
           "retina: {}, end face {:.1f} um above the RPE\n",
-          c.depth_error * 1e6, std::abs(c.depth_error) <= 5e-6 ? "yes" : "no",
-          c.lateral_error * 1e6, c.in_retina ? "yes" : "no", plan->rpe_clearance * 1e6);
+          c.depth_error * 1e6, c.depth_error <= c.depth_tolerance ? "yes" : "no",
+          c.lateral_error * 1e6, c.in_retina ? "yes" : "no", c.end_face_rpe.distance * 1e6);
     }
     if (plan->lens && plan->lens->swept.samples > 0) {
       const ProcedurePlan::LensGeometry& l = *plan->lens;
