@@ -154,6 +154,11 @@ void PlaceTool(Sampler& draw, ScanConditions* c) {
     if (attempt >= 1500 && attempt % 100 == 0) {
       c->tool.shaft_radius = draw.Uniform(0.05 * kMm, c->tool.shaft_radius);
     }
+    // Beyond a wide field there may be no fluid in range (a fundus curving above the top of the
+    // range, the limbus): a tip out of the field may then lie above the range, and at last
+    // goes into the field.
+    const bool above_range_allowed = !c->tip_in_field && attempt >= 2000;
+    if (attempt == 2500) c->tip_in_field = true;
     const double r = c->tool.shaft_radius;
     // In the field, the distal end (a disk of radius r) lies wholly inside the lateral box, one
     // lateral pixel clear of its edges; out of it, wholly outside, 50 µm clear. A field too
@@ -186,7 +191,9 @@ void PlaceTool(Sampler& draw, ScanConditions* c) {
     const double ceiling = map.Ceiling(tip.x(), tip.y());
     if (std::isnan(floor) || std::isnan(ceiling)) continue;
     // The tool's top at the tip below the fluid's ceiling (and in the range, posterior).
-    const double lowest_tip = std::max(ceiling + 20 * kUm, 0.0) + r * std::cos(e);
+    const double lowest_tip =
+        std::max(ceiling + 20 * kUm, above_range_allowed ? std::min(0.0, floor) - 0.5 * kMm : 0.0) +
+        r * std::cos(e);
     const double deepest_tip = std::min(floor - 10 * kUm - r * std::cos(e), fov.z());
     double z = kNaN, gap = kNaN;
     switch (c->placement) {
