@@ -1018,6 +1018,39 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
     on_shaft.push_back(cloud.p_M[i]);
     on_shaft_at_boundary.push_back(cloud.at_boundary[i]);
   }
+  // A cylinder explaining a small part of the cloud has settled on something else.
+  if (4 * static_cast<std::size_t>(shaft.count) < cloud.p_M.size()) {
+    out.status = ToolLocalizationStatus::kDegenerateFit;
+    out.point_count = shaft.count;
+    out.message = "the fitted cylinder holds only " + std::to_string(shaft.count) + " of the " +
+                  std::to_string(cloud.p_M.size()) + " points";
+    return out;
+  }
+  // Where the lateral grid resolves the shaft's width (four A-scans across it or more), the
+  // fitted points must show its curvature: some beyond 0.5 rad of the beam-facing generator
+  // (the surface there 12 % of the radius deeper than the top; one side may lie beyond the range
+  // or against tissue). A tissue surface of large radius touches a small cylinder along a band
+  // about one generator only.
+  const double finest = std::min(volume.spacing(g.lateral[0]), volume.spacing(g.lateral[1]));
+  if (2.0 * r >= 4.0 * finest) {
+    int left = 0, right = 0;
+    for (std::size_t i = 0; i < cloud.p_M.size(); ++i) {
+      if (!shaft.keep[i]) continue;
+      const double arc = SignedArcAngle(shaft.cyl, cloud.p_M[i]);
+      left += arc < -0.5;
+      right += arc > 0.5;
+    }
+    const int needed = std::max(3, shaft.count / 20);
+    if (left + right < needed) {
+      out.status = ToolLocalizationStatus::kNoTool;
+      out.point_count = shaft.count;
+      out.message = "the surface found is not curved as the shaft is (" + std::to_string(left) +
+                    " and " + std::to_string(right) +
+                    " of its points beyond 0.5 rad either side of the top, at least " +
+                    std::to_string(needed) + " in all expected): tissue, not a tool";
+      return out;
+    }
+  }
   int orientation = OrientTowardTip(on_shaft, on_shaft_at_boundary, shaft.cyl.c, shaft.cyl.a);
   std::string note;
   if (orientation == 0) {
@@ -1101,14 +1134,6 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
     out.message =
         "no A-scan beyond the shaft's end shows the beam passing where the shaft would "
         "go on: the tip may be hidden (under the iris, or with nothing beneath in range)";
-    return out;
-  }
-  // A cylinder explaining a small part of the cloud has settled on something else.
-  if (4 * static_cast<std::size_t>(shaft.count) < cloud.p_M.size()) {
-    out.status = ToolLocalizationStatus::kDegenerateFit;
-    out.point_count = shaft.count;
-    out.message = "the fitted cylinder holds only " + std::to_string(shaft.count) + " of the " +
-                  std::to_string(cloud.p_M.size()) + " points";
     return out;
   }
   out.status = ToolLocalizationStatus::kOk;
