@@ -16,6 +16,8 @@
 #include <Eigen/Geometry>
 
 #include "geometry/oct/eye_phantom.h"
+#include "geometry/oct/recorded_eye.h"
+#include "geometry/oct/volume_io.h"
 #include "tests/support/test_data.h"
 
 namespace sclera {
@@ -528,6 +530,62 @@ TEST(LocalizeToolAccuracy, AnteriorDepthLast) {
   const SweepResult r = Sweep(EyeKind::kAnterior, false, kAnteriorScans, 25, 4000, kMinVisible);
   EXPECT_LE(r.tip_rms, kTipRms);
   EXPECT_LE(r.axis_rms, kAxisRms);
+}
+
+}  // namespace
+}  // namespace sclera
+
+namespace sclera {
+namespace {
+
+// Coarse scans: a beam either meets the shaft or not, so the tip is known only to lie between
+// the last A-scan that meets it and the first beyond that does not. Along the axis the estimate
+// must stay within half that gap (√3 × the reported standard uncertainty of a uniform spread)
+// plus the lateral resolution's blur of the rim; across it, the shaft's fit holds it.
+void ExpectWithinTheSamplingBound(const ToolLocalization& r, const PhantomTool& tool,
+                                  const std::string& what) {
+  ASSERT_EQ(r.status, ToolLocalizationStatus::kOk) << what << ": " << Describe(r);
+  ASSERT_TRUE(std::isfinite(r.tip_uncertainty)) << what;
+  const Eigen::Vector3d error = r.p_M_tip - tool.tip;
+  const double along = error.dot(tool.axis);
+  EXPECT_LE(std::abs(along), std::sqrt(3.0) * r.tip_uncertainty + 25 * kUm)
+      << what << ": along " << along / kUm << " um, uncertainty " << r.tip_uncertainty / kUm;
+  EXPECT_LE((error - along * tool.axis).norm(), 10 * kUm) << what;
+  EXPECT_LE(AngleBetween(r.z_M_tool, tool.axis), 0.5 * kDeg) << what;
+}
+
+TEST(LocalizeToolCoarse, TheShippedPosteriorEyeWithItsInstrument) {
+  // 47 µm between A-scans, 187.5 µm between B-scans: 16 A-scans of the shaft lie in the range.
+  const std::filesystem::path eye = test::DataDir() / "eyes" / "posterior_tool";
+  const RecordedEye recorded = LoadRecordedEye(eye);
+  ASSERT_TRUE(recorded.volumes.front().tool_truth.has_value());
+  const PhantomTool truth = *recorded.volumes.front().tool_truth;
+  ToolLocalizationOptions options;
+  options.shaft_radius = truth.shaft_radius;
+  const ToolLocalization r = LocalizeTool(LoadVolume(recorded.volumes.front().file), options);
+  ExpectWithinTheSamplingBound(r, truth, "posterior_tool");
+}
+
+TEST(LocalizeToolCoarse, FindsRandomToolsOnAScannersSparseGrid) {
+  // Telesto-class survey scans: 40–50 µm between A-scans, 120–190 µm between B-scans.
+  int volumes = 0;
+  for (std::uint64_t seed = 500; volumes < 8; ++seed) {
+    PhantomOptions o;
+    o.kind = EyeKind::kPosterior;
+    o.seed = seed;
+    o.random_tool = true;
+    o.field_of_view = Eigen::Vector3d(4.0, 3.0, 2.5) * kMm;
+    o.size = {2, 2, 2};
+    const PhantomTool tool = *MakePhantom(o).tool;
+    if (VisibleShaftLength(tool, o.field_of_view) < 0.5 * kMm) continue;
+    o.size = {static_cast<std::int64_t>(80 + 20 * (seed % 2)), 16 + 8 * (seed % 3 == 0), 384};
+    const Phantom phantom = MakePhantom(o);
+    ToolLocalizationOptions options;
+    options.shaft_radius = tool.shaft_radius;
+    ExpectWithinTheSamplingBound(LocalizeTool(phantom.volume, options), tool,
+                                 "seed " + std::to_string(seed));
+    ++volumes;
+  }
 }
 
 }  // namespace
