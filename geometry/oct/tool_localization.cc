@@ -803,6 +803,7 @@ struct TipBracket {
   bool valid = false;
   double lo = kNaN, hi = kNaN;  // last hit, first miss beyond it [m, along the axis from cyl.c]
   int contradictions = 0;
+  int bent = 0;  // A-scans beyond the end showing the shaft going on at another depth
 };
 
 template <typename T>
@@ -833,6 +834,15 @@ TipBracket BracketTip(const Volume& volume, const Grid& g, const SurfaceMap& map
       const SurfaceSample& found = map.at(ia, ib);
       const bool hit = std::isfinite(found.k) && std::abs(found.k - k) * g.dd <= tolerance &&
                        found.amplitude >= std::max(levels.low, half_amplitude);
+      if (!hit && std::isfinite(found.k) && found.total_shadow &&
+          found.amplitude >= levels.threshold && found.k > k + tolerance / g.dd &&
+          found.k <= k + 4.0 * r / g.dd) {
+        // A shaft-like surface (bright, all dark beneath) a little deeper than the cylinder
+        // predicts: the shaft goes on, bent in the image (seen through the cornea, its depth
+        // stretched by the aqueous' group index) — neither a hit nor a miss.
+        ++out.bent;
+        continue;
+      }
       if (!hit) {
         // A miss only where the beam is seen to pass the place of the shaft: something lit
         // beneath it. A shaft hidden under the iris, or beneath the range's fluid, is no miss.
@@ -873,6 +883,8 @@ TipBracket BracketTip(const Volume& volume, const Grid& g, const SurfaceMap& map
     }
   }
   if (best_j == 0 || best_j == samples.size()) return out;  // no hit, or no miss beyond the hits
+  // Where the shaft is seen going on as often as it is seen ending, its end is not in view.
+  if (out.bent > 0 && out.bent >= static_cast<int>(samples.size() - best_j)) return out;
   out.valid = true;
   out.lo = samples[best_j - 1].first;
   out.hi = samples[best_j].first;
@@ -1131,9 +1143,13 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
     // the shaft may go on hidden (under the iris, or over fluid to the bottom of the range).
     out.status = ToolLocalizationStatus::kTipNotVisible;
     out.point_count = shaft.count;
-    out.message =
-        "no A-scan beyond the shaft's end shows the beam passing where the shaft would "
-        "go on: the tip may be hidden (under the iris, or with nothing beneath in range)";
+    out.message = bracket.bent > 0
+                      ? "beyond the fitted shaft's end it goes on at another depth (" +
+                            std::to_string(bracket.bent) +
+                            " A-scans; seen through the cornea?): its end is not in view"
+                      : "no A-scan beyond the shaft's end shows the beam passing where the shaft "
+                        "would go on: the tip may be hidden (under the iris, or with nothing "
+                        "beneath in range)";
     return out;
   }
   out.status = ToolLocalizationStatus::kOk;

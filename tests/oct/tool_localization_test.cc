@@ -566,6 +566,25 @@ TEST(LocalizeToolCoarse, TheShippedPosteriorEyeWithItsInstrument) {
   ExpectWithinTheSamplingBound(r, truth, "posterior_tool");
 }
 
+TEST(LocalizeToolCoarse, TheShippedAnteriorEyeGetsNoInventedTip) {
+  // Optical-path depth: the shaft is seen partly above the cornea and partly through it, bent
+  // and stretched in the image, so no straight cylinder holds both parts. The part above the
+  // cornea ends where the shaft enters it, 1.5 mm short of the tip: that end must not be
+  // reported as the tip. Either the tip within its sampling bound, or tip_not_visible.
+  const RecordedEye recorded = LoadRecordedEye(test::DataDir() / "eyes" / "anterior_tool");
+  ASSERT_TRUE(recorded.volumes.front().tool_truth.has_value());
+  const PhantomTool truth = *recorded.volumes.front().tool_truth;
+  ToolLocalizationOptions options;
+  options.shaft_radius = truth.shaft_radius;
+  const ToolLocalization r = LocalizeTool(LoadVolume(recorded.volumes.front().file), options);
+  if (r.status == ToolLocalizationStatus::kOk) {
+    ExpectWithinTheSamplingBound(r, truth, "anterior_tool");
+  } else {
+    EXPECT_EQ(r.status, ToolLocalizationStatus::kTipNotVisible) << Describe(r);
+    EXPECT_LE(AngleBetween(r.z_M_tool, truth.axis), 1.0 * kDeg) << Describe(r);
+  }
+}
+
 TEST(LocalizeToolCoarse, FindsRandomToolsOnAScannersSparseGrid) {
   // Telesto-class survey scans: 40–50 µm between A-scans, 120–190 µm between B-scans.
   int volumes = 0;
