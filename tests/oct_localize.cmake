@@ -5,7 +5,7 @@ sclera_test(oct_localize_tests
     support/randomized_scan.cc
   LIBS sclera::geometry)
 
-# The full domain-randomized sweep (issue 19's acceptance set): the same file built with
+# The full domain-randomized sweep (the acceptance set): the same file built with
 # SCLERA_FULL_SWEEP in a program of its own, labelled `sweep`, so that the ordinary run
 # (ctest -LE sweep) leaves it out. Run it with: ctest -L sweep --output-on-failure
 add_executable(oct_localize_sweep_tests oct/randomized_localization_test.cc

@@ -11,7 +11,7 @@ sclera_test(oct_segment_tests
   LIBS sclera::geometry ${OpenCV_LIBS})
 target_include_directories(oct_segment_tests SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
-# The full domain-randomized segmentation sweep (issue 19's acceptance set): the subset's file
+# The full domain-randomized segmentation sweep (the acceptance set): the subset's file
 # built with SCLERA_FULL_SWEEP in a program of its own, labelled `sweep`, so that the ordinary
 # run (ctest -LE sweep) leaves it out. Run it with: ctest -L sweep --output-on-failure
 add_executable(oct_segment_sweep_tests oct/randomized_segmentation_test.cc

@@ -1,4 +1,4 @@
-// Tool localization on domain-randomized scans (issue 19): detection, tip and axis accuracy per
+// Tool localization on domain-randomized scans: detection, tip and axis accuracy per
 // condition, and no false tools in tool-free scans. The ordinary program runs a seeded subset;
 // built with SCLERA_FULL_SWEEP (the `sweep` label) it runs the acceptance set instead.
 
@@ -29,7 +29,7 @@ constexpr double kUm = 1e-6;
 constexpr double kMm = 1e-3;
 constexpr double kDeg = std::numbers::pi / 180.0;
 
-// Acceptance bars (issue 19).
+// Acceptance bars.
 constexpr double kMinShaftInView = 0.5 * kMm;
 constexpr double kMaxTipRms = 10 * kUm;  // the miss lines' threshold (2 × this)
 constexpr double kMaxAxisRms = 0.05 * kDeg;

@@ -1,4 +1,4 @@
-// Segmentation on domain-randomized scans (issue 19): per label, the mean absolute error against
+// Segmentation on domain-randomized scans: per label, the mean absolute error against
 // the phantom's image truth and the share of the A-scans showing the surface where it was
 // found, per condition; surfaces a scan does not show reported absent. The ordinary program runs
 // a seeded subset; built with SCLERA_FULL_SWEEP (the `sweep` label) it runs the acceptance set.
