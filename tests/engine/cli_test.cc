@@ -734,22 +734,6 @@ TEST(Cli, AnatomyBuildRejectsBadResolutions) {
 // The main job: the shipped subretinal task planned on the shipped posterior eye. The report's
 // criteria hold; its trajectory ends back where it began, at rest, the plunger through its
 // stroke; its times run on at 1 kHz.
-// A CSV file's rows of numbers, its header line in `header`.
-std::vector<std::vector<double>> ReadCsv(const std::filesystem::path& file, std::string* header) {
-  std::ifstream csv(file);
-  std::getline(csv, *header);
-  std::vector<std::vector<double>> rows;
-  std::string line;
-  while (std::getline(csv, line)) {
-    std::vector<double> row;
-    std::stringstream cells(line);
-    std::string cell;
-    while (std::getline(cells, cell, ',')) row.push_back(std::stod(cell));
-    rows.push_back(std::move(row));
-  }
-  return rows;
-}
-
 TEST(Cli, PlanDryRunsTheShippedSubretinalTask) {
   const std::filesystem::path dir = test::TempDir("cli_plan") / "plan";
   const std::filesystem::path task = test::DataDir() / "tasks" / "subretinal_injection.yaml";
@@ -787,7 +771,7 @@ TEST(Cli, PlanDryRunsTheShippedSubretinalTask) {
   }
   // The CSV: one row per millisecond, d5 from 0 to the 0.2 mm stroke, d3 back where it began.
   std::string header;
-  const std::vector<std::vector<double>> rows = ReadCsv(dir / "trajectory.csv", &header);
+  const std::vector<std::vector<double>> rows = test::ReadCsv(dir / "trajectory.csv", &header);
   EXPECT_EQ(header.substr(0, 48), "t_s,theta1_deg,theta2_deg,d3_mm,theta4_deg,d5_mm");
   ASSERT_GT(rows.size(), 1000u);
   EXPECT_EQ(static_cast<int>(rows.size()),
@@ -837,7 +821,7 @@ TEST(Cli, PlanDryRunsTheShippedLensTask) {
   // The CSV: a row every millisecond (each segment's last sample at its end, at rest, at most a
   // microsecond beyond; the times printed to the microsecond), the arm back where it began.
   std::string header;
-  const std::vector<std::vector<double>> rows = ReadCsv(dir / "trajectory.csv", &header);
+  const std::vector<std::vector<double>> rows = test::ReadCsv(dir / "trajectory.csv", &header);
   EXPECT_EQ(header.substr(0, 42), "t_s,theta1_deg,theta2_deg,d3_mm,theta4_deg");
   ASSERT_GT(rows.size(), 1000u);
   for (std::size_t k = 1; k < rows.size(); ++k) {

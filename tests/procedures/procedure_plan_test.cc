@@ -174,22 +174,6 @@ TEST_P(SubretinalOnSeededEyes, PlansValidMotionsThatMeetTheCriteria) {
 
 INSTANTIATE_TEST_SUITE_P(Shards, SubretinalOnSeededEyes, testing::Range(0, 5));
 
-// A trajectory CSV's header and rows.
-std::vector<std::vector<double>> ReadCsv(const std::filesystem::path& file, std::string* header) {
-  std::ifstream in(file);
-  std::getline(in, *header);
-  std::vector<std::vector<double>> rows;
-  std::string line;
-  while (std::getline(in, line)) {
-    std::vector<double> row;
-    std::stringstream cells(line);
-    std::string cell;
-    while (std::getline(cells, cell, ',')) row.push_back(std::stod(cell));
-    rows.push_back(std::move(row));
-  }
-  return rows;
-}
-
 // Every shipped task (data/tasks/) dry-run as `sclera plan` runs it (LoadTaskFile, PlanProcedure,
 // WriteProcedureFiles): its trajectory file has one row per millisecond, every step exactly 1 ms
 // to the file's printed precision (the times printed to the microsecond), across the joins of
@@ -211,7 +195,7 @@ TEST(ShippedTasks, WriteOneRowPerMillisecond) {
     const std::filesystem::path dir = test::TempDir("shipped_" + file.stem().string());
     WriteProcedureFiles(*plan, dir);
     std::string header;
-    const std::vector<std::vector<double>> rows = ReadCsv(dir / "trajectory.csv", &header);
+    const std::vector<std::vector<double>> rows = test::ReadCsv(dir / "trajectory.csv", &header);
     ASSERT_GT(rows.size(), 1000u);
     EXPECT_EQ(rows.front()[0], 0.0);
     int off_grid = 0;
@@ -360,7 +344,8 @@ TEST(Subretinal, TheReportAgreesWithTheTrajectoryAndTheTruth) {
     const nlohmann::json report = nlohmann::json::parse(report_file);
     const nlohmann::json& criteria = report["criteria"];
     std::string header;
-    const std::vector<std::vector<double>> rows = ReadCsv(dir / "plan" / "trajectory.csv", &header);
+    const std::vector<std::vector<double>> rows =
+        test::ReadCsv(dir / "plan" / "trajectory.csv", &header);
     ASSERT_GT(rows.size(), 10u);
     // The near field ends at the deepest insertion (d3, column 3), and the tip stays there
     // while the plunger moves.
@@ -499,7 +484,8 @@ TEST(Subretinal, PlansWithACalibratedArmAndTheStage) {
   {
     WriteProcedureFiles(*plan, dir / "plan");
     std::string header;
-    const std::vector<std::vector<double>> rows = ReadCsv(dir / "plan" / "trajectory.csv", &header);
+    const std::vector<std::vector<double>> rows =
+        test::ReadCsv(dir / "plan" / "trajectory.csv", &header);
     ASSERT_TRUE(header.find("stage_x_mm") != std::string::npos) << header;
     std::size_t last = 0;
     for (std::size_t k = 1; k < rows.size(); ++k) {
