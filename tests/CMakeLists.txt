@@ -1,16 +1,22 @@
 include(GoogleTest)
 
 # One test program per source folder; each test file mirrors the code it checks.
+# LABEL puts the program's tests under a ctest label (`sweep`: the long sweeps, which the
+# ordinary run leaves out, with a 2-hour timeout); DEFINITIONS are compile definitions.
 function(sclera_test name)
-  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "" "LABEL" "SOURCES;LIBS;DEFINITIONS" ${ARGN})
   add_executable(${name} ${T_SOURCES} support/test_data.cc)
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest_main sclera_warnings)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   target_compile_definitions(${name} PRIVATE
     SCLERA_DATA_DIR="${SCLERA_DATA_DIR}"
-    SCLERA_BINARY="$<TARGET_FILE:sclera>")
+    SCLERA_BINARY="$<TARGET_FILE:sclera>" ${T_DEFINITIONS})
+  set(properties "")
+  if(T_LABEL)
+    set(properties PROPERTIES LABELS ${T_LABEL} TIMEOUT 7200)
+  endif()
   # Test names carry their program's name, so that `ctest -R geometry_tests` selects one program.
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_PREFIX "${name}.")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 TEST_PREFIX "${name}." ${properties})
 endfunction()
 
 sclera_test(geometry_tests

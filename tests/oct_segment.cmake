@@ -14,15 +14,11 @@ target_include_directories(oct_segment_tests SYSTEM PRIVATE ${OpenCV_INCLUDE_DIR
 # The full domain-randomized segmentation sweep (the acceptance set): the subset's file
 # built with SCLERA_FULL_SWEEP in a program of its own, labelled `sweep`, so that the ordinary
 # run (ctest -LE sweep) leaves it out. Run it with: ctest -L sweep --output-on-failure
-add_executable(oct_segment_sweep_tests oct/randomized_segmentation_test.cc
-  support/randomized_scan.cc)
-target_link_libraries(oct_segment_sweep_tests PRIVATE sclera::geometry GTest::gtest_main
-  sclera_warnings)
-target_include_directories(oct_segment_sweep_tests PRIVATE ${PROJECT_SOURCE_DIR})
-target_compile_definitions(oct_segment_sweep_tests PRIVATE SCLERA_FULL_SWEEP=1)
-gtest_discover_tests(oct_segment_sweep_tests DISCOVERY_TIMEOUT 60
-  TEST_PREFIX "oct_segment_sweep_tests."
-  PROPERTIES LABELS sweep TIMEOUT 7200)
+sclera_test(oct_segment_sweep_tests
+  SOURCES oct/randomized_segmentation_test.cc support/randomized_scan.cc
+  LIBS sclera::geometry
+  DEFINITIONS SCLERA_FULL_SWEEP=1
+  LABEL sweep)
 
 # Fixed-weight ONNX models for the learned-model path, built at build time by Debian's
 # python3-onnx (tests/support/make_onnx_model.py; no training, no downloads). The interpreter
