@@ -802,7 +802,6 @@ double EstimateTip(const Cloud& cloud, const Cylinder& cyl, const Eigen::Vector3
 struct TipBracket {
   bool valid = false;
   double lo = kNaN, hi = kNaN;  // last hit, first miss beyond it [m, along the axis from cyl.c]
-  int contradictions = 0;
   int bent = 0;  // A-scans beyond the end showing the shaft going on at another depth
 };
 
@@ -888,7 +887,6 @@ TipBracket BracketTip(const Volume& volume, const Grid& g, const SurfaceMap& map
   out.valid = true;
   out.lo = samples[best_j - 1].first;
   out.hi = samples[best_j].first;
-  out.contradictions = best;
   return out;
 }
 

@@ -1,6 +1,7 @@
 #include "geometry/oct/tool_localization.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -542,10 +543,18 @@ namespace {
 // the last A-scan that meets it and the first beyond that does not. Along the axis the estimate
 // must stay within half that gap (√3 × the reported standard uncertainty of a uniform spread)
 // plus the lateral resolution's blur of the rim; across it, the shaft's fit holds it.
+// The reported uncertainty is the code's own figure: it is held, in turn, to the grid's. Along
+// the shaft's beam-facing strip (about a radius wide) a grid step crosses the strip at least
+// every other step, so the bracket is no wider than two of the largest steps between A-scans
+// over the axis' horizontal part.
 void ExpectWithinTheSamplingBound(const ToolLocalization& r, const PhantomTool& tool,
-                                  const std::string& what) {
+                                  const Volume& volume, const std::string& what) {
   ASSERT_EQ(r.status, ToolLocalizationStatus::kOk) << what << ": " << Describe(r);
   ASSERT_TRUE(std::isfinite(r.tip_uncertainty)) << what;
+  const std::array<int, 2> lateral = volume.lateral_axes();
+  const double step = std::max(volume.spacing(lateral[0]), volume.spacing(lateral[1]));
+  const double horizontal = std::hypot(tool.axis.x(), tool.axis.y());
+  EXPECT_LE(std::sqrt(12.0) * r.tip_uncertainty, 2.0 * step / horizontal) << what;
   const Eigen::Vector3d error = r.p_M_tip - tool.tip;
   const double along = error.dot(tool.axis);
   EXPECT_LE(std::abs(along), std::sqrt(3.0) * r.tip_uncertainty + 25 * kUm)
@@ -562,8 +571,8 @@ TEST(LocalizeToolCoarse, TheShippedPosteriorEyeWithItsInstrument) {
   const PhantomTool truth = *recorded.volumes.front().tool_truth;
   ToolLocalizationOptions options;
   options.shaft_radius = truth.shaft_radius;
-  const ToolLocalization r = LocalizeTool(LoadVolume(recorded.volumes.front().file), options);
-  ExpectWithinTheSamplingBound(r, truth, "posterior_tool");
+  const Volume volume = LoadVolume(recorded.volumes.front().file);
+  ExpectWithinTheSamplingBound(LocalizeTool(volume, options), truth, volume, "posterior_tool");
 }
 
 TEST(LocalizeToolCoarse, TheShippedAnteriorEyeGetsNoInventedTip) {
@@ -576,9 +585,10 @@ TEST(LocalizeToolCoarse, TheShippedAnteriorEyeGetsNoInventedTip) {
   const PhantomTool truth = *recorded.volumes.front().tool_truth;
   ToolLocalizationOptions options;
   options.shaft_radius = truth.shaft_radius;
-  const ToolLocalization r = LocalizeTool(LoadVolume(recorded.volumes.front().file), options);
+  const Volume volume = LoadVolume(recorded.volumes.front().file);
+  const ToolLocalization r = LocalizeTool(volume, options);
   if (r.status == ToolLocalizationStatus::kOk) {
-    ExpectWithinTheSamplingBound(r, truth, "anterior_tool");
+    ExpectWithinTheSamplingBound(r, truth, volume, "anterior_tool");
   } else {
     EXPECT_EQ(r.status, ToolLocalizationStatus::kTipNotVisible) << Describe(r);
     EXPECT_LE(AngleBetween(r.z_M_tool, truth.axis), 1.0 * kDeg) << Describe(r);
@@ -601,7 +611,7 @@ TEST(LocalizeToolCoarse, FindsRandomToolsOnAScannersSparseGrid) {
     const Phantom phantom = MakePhantom(o);
     ToolLocalizationOptions options;
     options.shaft_radius = tool.shaft_radius;
-    ExpectWithinTheSamplingBound(LocalizeTool(phantom.volume, options), tool,
+    ExpectWithinTheSamplingBound(LocalizeTool(phantom.volume, options), tool, phantom.volume,
                                  "seed " + std::to_string(seed));
     ++volumes;
   }
