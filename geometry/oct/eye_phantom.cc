@@ -485,7 +485,8 @@ std::uint64_t RowSeed(std::uint64_t seed, std::int64_t row, int stream) {
 // lines in parallel.
 void ConvolveAxis(std::vector<std::complex<float>>* field, const std::array<std::int64_t, 3>& n,
                   int axis, double sigma) {
-  if (sigma < 0.05) return;
+  // Along an axis of one sample (a single B-scan) the clamped kernel sums to 1: nothing to do.
+  if (sigma < 0.05 || n[axis] == 1) return;
   std::vector<double> k;
   GaussianKernel(sigma, &k);
   const int half = static_cast<int>(k.size() / 2);
@@ -705,11 +706,13 @@ const std::vector<std::string>& SurfaceLabels(EyeKind kind) {
 
 Phantom MakePhantom(const PhantomOptions& options_in) {
   PhantomOptions options = options_in;
+  // One B-scan (size 1 along y) is a scan of its own; along x and depth a scan needs two samples.
   for (int a = 0; a < 3; ++a) {
-    if (options.size[a] < 2 || options.size[a] > 8192) {
+    const std::int64_t least = a == 1 ? 1 : 2;
+    if (options.size[a] < least || options.size[a] > 8192) {
       throw std::invalid_argument("phantom size " + std::to_string(options.size[a]) +
-                                  " along axis " + std::to_string(a) +
-                                  " is out of range [2, 8192]");
+                                  " along axis " + std::to_string(a) + " is out of range [" +
+                                  std::to_string(least) + ", 8192]");
     }
   }
   if (options.field_of_view.isZero()) {
@@ -998,6 +1001,7 @@ Phantom MakePhantom(const PhantomOptions& options_in) {
                                              sigma_lateral / dy};
     double energy_ratio = 1.0;
     for (int axis = 0; axis < 3; ++axis) {
+      if (grid[axis] == 1) continue;  // not blurred along it, by either kernel
       ConvolveAxis(&field, grid, axis, extra * sigma_psf[axis]);
       energy_ratio *= KernelEnergy(sigma_psf[axis]) / KernelEnergy(grain * sigma_psf[axis]);
     }

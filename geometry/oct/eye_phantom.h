@@ -125,6 +125,8 @@ struct OcularMedia {
 struct PhantomOptions {
   EyeKind kind = EyeKind::kPosterior;
   std::uint64_t seed = 1;
+  /// Samples along x, y and depth: 2–8192 along x and depth, 1–8192 along y (1: a single
+  /// B-scan, the plane y = 0).
   std::array<std::int64_t, 3> size = {128, 32, 384};
   /// Lateral x, lateral y and depth extents [m]; zero picks the kind's default.
   Eigen::Vector3d field_of_view = Eigen::Vector3d::Zero();

@@ -1,6 +1,7 @@
 #include "geometry/oct/eye_phantom.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <functional>
 #include <numbers>
@@ -667,9 +668,82 @@ TEST(EyePhantom, RejectsVariationsOutOfRangeNamingTheField) {
                "motion.displacement \\(its size\\) = 3, expected one displacement per B-scan, 4");
 }
 
+TEST(EyePhantom, OneBScanIsTheMiddleRowOfAThreeRowScan) {
+  // Size 1 along y is the single B-scan through y = 0; a scan of three rows 20 µm apart has it
+  // as its middle row. The anatomy, its truth and the tool's shadow are those of that row.
+  PhantomOptions o = Options(EyeKind::kPosterior, 21);
+  o.size = {96, 1, 300};
+  o.field_of_view = {2.4 * kMm, 20e-6, 2.5 * kMm};
+  PhantomTool tool;
+  tool.shaft_radius = 0.1 * kMm;
+  const double pitch = 25.0 * std::numbers::pi / 180.0;
+  tool.axis = Eigen::Vector3d(std::cos(pitch), 0.0, std::sin(pitch));
+  tool.tip = {0.3 * kMm, 0.0, 0.6 * kMm};
+  o.tool = tool;
+  const Phantom one = MakePhantom(o);
+  EXPECT_EQ(one.volume.sizes(), (Volume::Sizes{300, 96, 1}));
+  EXPECT_EQ(one.volume.lateral_axes(), (std::array<int, 2>{1, 2}));
+  EXPECT_NEAR(one.volume.spacing(2), 20e-6, 1e-18);
+  EXPECT_NEAR(one.volume.IndexToM(Eigen::Vector3d(0, 0, 0)).y(), 0.0, 1e-18);
+  o.size = {96, 3, 300};
+  o.field_of_view.y() = 60e-6;
+  const Phantom three = MakePhantom(o);
+  int shadowed = 0;
+  for (std::int64_t ix = 0; ix < 96; ++ix) {
+    for (std::size_t s = 0; s < one.surfaces.size(); ++s) {
+      const float g = one.surfaces[s].geometric.at(ix, 0), i = one.surfaces[s].image.at(ix, 0);
+      ASSERT_EQ(g, three.surfaces[s].geometric.at(ix, 1)) << ix;
+      ASSERT_FALSE(std::isnan(g)) << ix;
+      if (std::isnan(i)) {
+        ASSERT_TRUE(std::isnan(three.surfaces[s].image.at(ix, 1))) << ix;
+        shadowed += s == 0;
+      } else {
+        ASSERT_EQ(i, three.surfaces[s].image.at(ix, 1)) << ix;
+      }
+    }
+  }
+  // The shaft from the tip (x = 0.3 mm) back to the top of the range (0.6 mm / tan 25° = 1.29
+  // mm of x, beyond the field's edge at −1.2 mm) shadows every A-scan from −1.2 to 0.3 + r sin 25°.
+  EXPECT_NEAR(shadowed, (1.5 * kMm + tool.shaft_radius * std::sin(pitch)) / 25e-6, 2);
+
+  // Coarse speckle keeps the mean intensity in a single B-scan too: the mean of the dB (of fully
+  // developed speckle, 2.5 dB under the mean intensity's) over the retina does not change.
+  o.size = {96, 1, 300};
+  o.field_of_view.y() = 20e-6;
+  o.tool.reset();
+  o.voxel_type = VoxelType::kFloat32;
+  const auto retina_mean_db = [&](double grain) {
+    o.scanner.speckle_grain = grain;
+    const Phantom p = MakePhantom(o);
+    double sum = 0.0;
+    int n = 0;
+    for (std::int64_t ix = 0; ix < 96; ++ix) {
+      for (std::int64_t k = 0; k < 300; ++k) {
+        const double z = SampleDepth(p, k);
+        if (z < p.surfaces[0].geometric.at(ix, 0) + 20e-6 ||
+            z > p.surfaces[1].geometric.at(ix, 0) - 20e-6) {
+          continue;
+        }
+        sum += p.volume.ValueAt(k, ix, 0);
+        ++n;
+      }
+    }
+    EXPECT_GT(n, 1500);
+    return sum / n;
+  };
+  // About 300 speckle cells of 5.6 dB rms at grain 2: 0.3 dB of statistical spread. Blurring
+  // the white field along the axis of one sample (or counting its kernels' energy) would raise
+  // the mean by 3–4 dB here.
+  EXPECT_NEAR(retina_mean_db(2.0), retina_mean_db(1.0), 1.5);
+}
+
 TEST(EyePhantom, RejectsBadOptions) {
   PhantomOptions o;
   o.size = {1, 8, 64};
+  EXPECT_THROW((void)MakePhantom(o), std::invalid_argument);
+  o.size = {16, 0, 64};
+  EXPECT_THROW((void)MakePhantom(o), std::invalid_argument);
+  o.size = {16, 8, 1};
   EXPECT_THROW((void)MakePhantom(o), std::invalid_argument);
   o.size = {16, 8, 64};
   o.field_of_view = {-1e-3, 1e-3, 1e-3};
