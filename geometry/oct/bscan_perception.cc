@@ -52,12 +52,43 @@ std::int64_t Samples(double length, double spacing, std::int64_t at_least) {
   return std::max<std::int64_t>(at_least, std::llround(length / spacing));
 }
 
+// The value below which a fraction q of n values lie: the k-th smallest, k = ⌊q·(n − 1)⌋.
 float Quantile(float* begin, std::int64_t n, double q) {
   if (n <= 0) return 0.0f;
   const auto k = std::clamp<std::int64_t>(static_cast<std::int64_t>(q * static_cast<double>(n - 1)),
                                           0, n - 1);
   std::nth_element(begin, begin + k, begin + n);
   return begin[k];
+}
+
+// Quantile's value of the n integer values counted in `histogram` (one bin per value).
+float HistogramQuantile(const std::uint32_t* histogram, std::int64_t bins, std::int64_t n, double q) {
+  if (n <= 0) return 0.0f;
+  const auto k = std::clamp<std::int64_t>(static_cast<std::int64_t>(q * static_cast<double>(n - 1)),
+                                          0, n - 1);
+  std::int64_t seen = 0;
+  for (std::int64_t v = 0; v < bins; ++v) {
+    seen += histogram[v];
+    if (seen > k) return static_cast<float>(v);
+  }
+  return static_cast<float>(bins - 1);
+}
+
+// The largest of n ≥ 1 values, in blocks of 16 independent lanes, which compilers vectorize
+// in a function of its own (inlined into the caller's loop nest, GCC 12 at -O2 does not).
+template <typename T>
+[[gnu::noinline]] T MaxOf(const T* a, std::int64_t n) {
+  constexpr int kLanes = 16;
+  T m[kLanes];  // NOLINT: a plain array and a conditional are what vectorizes at -O2
+  for (int j = 0; j < kLanes; ++j) m[j] = a[0];
+  std::int64_t i = 0;
+  for (; i + kLanes <= n; i += kLanes) {
+    for (int j = 0; j < kLanes; ++j) m[j] = m[j] > a[i + j] ? m[j] : a[i + j];
+  }
+  T best = a[0];
+  for (; i < n; ++i) best = std::max(best, a[i]);
+  for (int j = 0; j < kLanes; ++j) best = std::max(best, m[j]);
+  return best;
 }
 
 // Least squares w = a + b·u over the points with weight > 0; false with fewer than two
@@ -144,6 +175,7 @@ struct BScanPerceiver::Workspace {
   std::vector<std::uint8_t> gather;  // one A-scan, gathered when depth is not fastest (bytes)
   std::vector<float> sample;         // the levels' subsample
   std::vector<float> maxima;         // A-scans' maxima
+  std::vector<std::uint32_t> histogram;  // of integer levels
   std::vector<internal::SurfaceSample> surface;  // per (B-scan, A-scan)
   // The tool's run in each B-scan: [begin, end] A-scans, or begin > end.
   std::vector<std::int64_t> run_begin, run_end;
@@ -217,6 +249,7 @@ BScanPerceiver::BScanPerceiver(const BScanPerceptionOptions& options)
   w.gather.resize(rows * sizeof(float));
   w.sample.resize(static_cast<std::size_t>(kLevelSamples) + rows);
   w.maxima.resize(ascans);
+  w.histogram.resize(65536);
   w.surface.resize(ascans);
   w.run_begin.resize(static_cast<std::size_t>(options.max_bscans));
   w.run_end.resize(static_cast<std::size_t>(options.max_bscans));
@@ -498,8 +531,7 @@ void BScanPerceiver::Run(const Context& x) {
   for (std::int64_t b = 0; b < nb; ++b) {
     for (std::int64_t c = 0; c < nc; ++c) {
       const T* a = AScan<T>(x, b, c, gather);
-      T m = a[0];
-      for (std::int64_t k = 1; k < nd; ++k) m = std::max(m, a[k]);
+      const T m = MaxOf(a, nd);
       const std::int64_t index = b * nc + c;
       ws.maxima[static_cast<std::size_t>(index)] = static_cast<float>(m);
       const std::int64_t first = ((-(index * nd)) % step + step) % step;
@@ -508,8 +540,21 @@ void BScanPerceiver::Run(const Context& x) {
       }
     }
   }
-  const double background = Quantile(ws.sample.data(), sampled, 0.25);
-  const double bright = Quantile(ws.maxima.data(), nb * nc, 0.99);
+  double background, bright;
+  if constexpr (std::is_integral_v<T>) {
+    // Integer levels: exact quantiles from a histogram (a selection costs ten times more).
+    constexpr std::int64_t kBins = std::int64_t{std::numeric_limits<T>::max()} + 1;
+    std::uint32_t* histogram = ws.histogram.data();
+    std::fill(histogram, histogram + kBins, 0u);
+    for (std::int64_t i = 0; i < sampled; ++i) ++histogram[static_cast<std::size_t>(ws.sample[i])];
+    background = HistogramQuantile(histogram, kBins, sampled, 0.25);
+    std::fill(histogram, histogram + kBins, 0u);
+    for (std::int64_t i = 0; i < nb * nc; ++i) ++histogram[static_cast<std::size_t>(ws.maxima[i])];
+    bright = HistogramQuantile(histogram, kBins, nb * nc, 0.99);
+  } else {
+    background = Quantile(ws.sample.data(), sampled, 0.25);
+    bright = Quantile(ws.maxima.data(), nb * nc, 0.99);
+  }
   if (!(bright > background)) {
     r.status = BScanToolStatus::kNoTool;
     r.reason = "the B-scans are uniform";

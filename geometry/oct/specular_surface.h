@@ -137,14 +137,35 @@ template <typename T>
 SurfaceSample FindSurface(const T* a, std::int64_t nd, const SpecularLevels& levels,
                           std::int64_t gap, std::int64_t length, std::int64_t max_extent, double max_lit_fraction,
                           std::int64_t half_window) {
-  const auto bright = [&](std::int64_t k) { return static_cast<double>(a[k]) >= levels.low; };
+  // The levels as thresholds in T's own arithmetic (int for integer voxels), each test
+  // `value >= threshold`: exact, and cheap in the loops below.
+  using P = std::conditional_t<std::is_integral_v<T>, int, double>;
+  const auto at_least = [](double level) -> P {
+    if constexpr (std::is_integral_v<T>) {
+      return static_cast<P>(std::clamp(std::ceil(level), -1.0,
+                                       static_cast<double>(std::numeric_limits<T>::max()) + 1.0));
+    } else {
+      return level;
+    }
+  };
+  const auto above = [](double level) -> P {
+    if constexpr (std::is_integral_v<T>) {
+      return static_cast<P>(std::clamp(std::floor(level) + 1.0, -1.0,
+                                       static_cast<double>(std::numeric_limits<T>::max()) + 1.0));
+    } else {
+      return std::nextafter(level, std::numeric_limits<double>::infinity());
+    }
+  };
+  const P low = at_least(levels.low), lit_level = above(levels.lit);
+  const P faint = at_least(levels.faint);
+  const auto bright = [&](std::int64_t k) { return static_cast<P>(a[k]) >= low; };
   // Whether the `length` samples from `begin` are dark; a window cut short by the bottom of the
   // depth range is not judged.
   const auto dark = [&](std::int64_t begin, std::int64_t count) {
     if (begin < 0 || begin + count > nd) return false;
     std::int64_t lit = 0;
     for (std::int64_t j = begin; j < begin + count; ++j) {
-      lit += static_cast<double>(a[j]) > levels.lit;
+      lit += static_cast<P>(a[j]) >= lit_level;
     }
     return static_cast<double>(lit) <= max_lit_fraction * static_cast<double>(count);
   };
@@ -152,17 +173,15 @@ SurfaceSample FindSurface(const T* a, std::int64_t nd, const SpecularLevels& lev
     constexpr std::int64_t kAllowed = 2;
     std::int64_t strong = 0;
     for (std::int64_t j = begin; j < nd && strong <= kAllowed; ++j) {
-      strong += static_cast<double>(a[j]) >= levels.faint;
+      strong += static_cast<P>(a[j]) >= faint;
     }
     return strong <= kAllowed;
   };
   std::int64_t deepest = -1, deepest_below = 0;
   std::int64_t k = 0;
   while (k < nd) {
-    if (!bright(k)) {
-      ++k;
-      continue;
-    }
+    while (k < nd && !bright(k)) ++k;
+    if (k >= nd) break;
     const std::int64_t first = k;
     std::int64_t peak = k;
     std::int64_t end = k + 1;  // one past the cluster's last bright sample
