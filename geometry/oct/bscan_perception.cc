@@ -393,9 +393,11 @@ RunFit FitRun(const Context& x, const std::vector<internal::SurfaceSample>& surf
   return fit;
 }
 
-// The rim at the tip's end of a fitted run (tip_side ±1): the fractional A-scan where the
-// specular amplitude along the top's line falls through half the shaft's (−6.02 dB), the
-// shaft's taken as the median over the A-scans behind the rim's blur.
+// The rim at the tip's end of a fitted run (tip_side ±1): the middle between the last A-scan
+// whose specular amplitude along the top's line is at least half the shaft's (−6.02 dB: the
+// half-amplitude contour of an edge blurred by the point-spread function is the edge) and the
+// first beyond it that is not, the shaft's amplitude taken as the median over the A-scans
+// behind the rim's blur.
 template <typename T>
 double RimColumn(const Context& x, std::int64_t b, const RunFit& fit, int tip_side,
                  std::int64_t tip_margin, const std::vector<internal::SurfaceSample>& surface,
@@ -417,17 +419,17 @@ double RimColumn(const Context& x, std::int64_t b, const RunFit& fit, int tip_si
       std::max<std::int64_t>(2, Samples(x.options->axial_resolution, l.row_spacing, 2));
   std::int64_t previous = tip - tip_side * tip_margin;
   previous = std::clamp(previous, fit.begin, fit.end);
-  double previous_db = AmplitudeDb<T>(x, b, previous, fit, surface, reach, gather);
   for (std::int64_t c = previous + tip_side; c >= 0 && c < l.columns; c += tip_side) {
     if ((c - tip) * tip_side > tip_margin + 2) break;
     const double db = AmplitudeDb<T>(x, b, c, fit, surface, reach, gather);
     if (db < level) {
-      const double f =
-          previous_db > db ? std::clamp((previous_db - level) / (previous_db - db), 0.0, 1.0) : 0.5;
-      return static_cast<double>(previous) + tip_side * f;
+      // The rim lies between the last A-scan that shows the shaft at half its amplitude or more
+      // and the first that does not; their middle is the estimate whose error is least
+      // whatever the renderer or scanner does between A-scans (uniform over the gap: its
+      // width / √12).
+      return static_cast<double>(previous) + 0.5 * tip_side;
     }
     previous = c;
-    previous_db = db;
   }
   return static_cast<double>(tip) + 0.5 * tip_side;
 }
@@ -681,6 +683,8 @@ void BScanPerceiver::Run(const Context& x) {
   r.z_M_tool = rim.z_M;
   r.tip_bscan = static_cast<int>(main);
   r.tip_column = rim_column;
+  // The rim's gap of one A-scan along the B-scan is 1 / cos(slope angle) of it along the axis.
+  r.tip_uncertainty = dx * std::sqrt(1.0 + fit.slope * fit.slope) / std::sqrt(12.0);
 
   // 5. Across a cluster: the cylinder through every B-scan's top, the tip where their rims
   // project onto its axis.

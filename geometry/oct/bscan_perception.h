@@ -39,8 +39,11 @@ struct BScanPerceptionOptions {
   /// Axial resolution (FWHM) [m]: the window of the sub-sample edge placement.
   double axial_resolution = 9.2e-6;
   /// Tissue surfaces are measured in the A-scans clear of the tool within this lateral
-  /// distance of the tip and extrapolated to the tip's lateral position [m].
-  double tissue_window = 250e-6;
+  /// distance of the tip (at most 12 groups of A-scans 50 µm wide, nearest first) and a line
+  /// through them is evaluated at the tip's lateral position [m]. Along the shaft only the
+  /// side beyond the tip is clear, and the end face's shadow reaches 2r·sin(elevation) past the
+  /// rim: the window must hold a lever arm beyond that.
+  double tissue_window = 500e-6;
   /// Largest B-scans (samples per A-scan, A-scans per B-scan, B-scans per cluster) the
   /// perceiver reserves memory for; larger input throws.
   std::int64_t max_rows = 2048;
@@ -68,6 +71,10 @@ struct BScanPerception {
   int tip_bscan = -1;
   double tip_column = std::numeric_limits<double>::quiet_NaN();
   int tool_columns = 0;
+  /// Standard uncertainty of the tip along the axis from the lateral sampling [m]: the rim lies
+  /// between two neighbouring A-scans, its estimate in the middle (the gap along the axis over
+  /// √12). From a cluster, that of the B-scan holding the tip.
+  double tip_uncertainty = std::numeric_limits<double>::quiet_NaN();
   /// Depth of p_M_tip [m].
   double tip_depth = std::numeric_limits<double>::quiet_NaN();
   /// The ILM and RPE (inner boundary) at the tip's lateral position, measured beside the tool
