@@ -396,25 +396,39 @@ RunFit FitRun(const Context& x, const std::vector<internal::SurfaceSample>& surf
 // The rim at the tip's end of a fitted run (tip_side ±1): the middle between the last A-scan
 // whose specular amplitude along the top's line is at least half the shaft's (−6.02 dB: the
 // half-amplitude contour of an edge blurred by the point-spread function is the edge) and the
-// first beyond it that is not, the shaft's amplitude taken as the median over the A-scans
-// behind the rim's blur.
+// first beyond it that is not.
 template <typename T>
 double RimColumn(const Context& x, std::int64_t b, const RunFit& fit, int tip_side,
                  std::int64_t tip_margin, const std::vector<internal::SurfaceSample>& surface,
-                 double* scratch, std::uint8_t* gather) {
+                 std::uint8_t* gather) {
   const internal::BScanLayout& l = x.layout;
   const std::int64_t tip = tip_side > 0 ? fit.end : fit.begin;
+  // The shaft's amplitude along the run: a line in dB over the A-scans behind the rim's blur
+  // (its trend follows the roll-off and the tissue over a shaft that enters the retina),
+  // extrapolated to the rim.
   const std::int64_t reference = std::max<std::int64_t>(3, Samples(100e-6, l.column_spacing, 3));
-  int n = 0;
+  double s0 = 0, s1 = 0, s2 = 0, sy = 0, sxy = 0;
   for (std::int64_t j = tip_margin; j < tip_margin + reference; ++j) {
     const std::int64_t c = tip - tip_side * j;
     if (c < fit.begin || c > fit.end) break;
     const internal::SurfaceSample& s = surface[static_cast<std::size_t>(b * l.columns + c)];
-    if (std::isfinite(s.k)) scratch[n++] = s.amplitude * x.db_per_unit;
+    if (!std::isfinite(s.k)) continue;
+    const double t = static_cast<double>(j), v = s.amplitude * x.db_per_unit;
+    s0 += 1;
+    s1 += t;
+    s2 += t * t;
+    sy += v;
+    sxy += t * v;
   }
-  if (n == 0) return static_cast<double>(tip) + 0.5 * tip_side;
-  std::nth_element(scratch, scratch + n / 2, scratch + n);
-  const double level = scratch[n / 2] + kHalfAmplitudeDb;
+  if (s0 == 0) return static_cast<double>(tip) + 0.5 * tip_side;
+  const double det = s0 * s2 - s1 * s1;
+  const double trend = (s0 >= 3 && det > 0) ? (s0 * sxy - s1 * sy) / det : 0.0;  // dB per A-scan
+  const double at_tip = (sy - trend * s1) / s0;  // the line at j = 0
+  // Half the shaft's amplitude at A-scan c (j A-scans behind the run's end).
+  const auto level = [&](std::int64_t c) {
+    const double j = static_cast<double>((tip - c) * tip_side);
+    return at_tip + trend * j + kHalfAmplitudeDb;
+  };
   const std::int64_t reach =
       std::max<std::int64_t>(2, Samples(x.options->axial_resolution, l.row_spacing, 2));
   std::int64_t previous = tip - tip_side * tip_margin;
@@ -422,7 +436,7 @@ double RimColumn(const Context& x, std::int64_t b, const RunFit& fit, int tip_si
   for (std::int64_t c = previous + tip_side; c >= 0 && c < l.columns; c += tip_side) {
     if ((c - tip) * tip_side > tip_margin + 2) break;
     const double db = AmplitudeDb<T>(x, b, c, fit, surface, reach, gather);
-    if (db < level) {
+    if (db < level(c)) {
       // The rim lies between the last A-scan that shows the shaft at half its amplitude or more
       // and the first that does not; their middle is the estimate whose error is least
       // whatever the renderer or scanner does between A-scans (uniform over the gap: its
@@ -677,7 +691,7 @@ void BScanPerceiver::Run(const Context& x) {
   };
   fit = refit(main);
   const double rim_column =
-      RimColumn<T>(x, main, fit, tip_side, tip_margin, ws.surface, ws.scratch.data(), gather);
+      RimColumn<T>(x, main, fit, tip_side, tip_margin, ws.surface, gather);
   const RimPoint rim = Rim(x, fit, rim_column, tip_side, static_cast<double>(main));
   r.p_M_tip = rim.p_M_centre;
   r.z_M_tool = rim.z_M;
@@ -723,7 +737,7 @@ void BScanPerceiver::Run(const Context& x) {
           const RunFit f = refit(b);
           if (!f.ok || (tip_side > 0 ? f.end_at_boundary : f.begin_at_boundary)) continue;
           const double column =
-              RimColumn<T>(x, b, f, tip_side, tip_margin, ws.surface, ws.scratch.data(), gather);
+              RimColumn<T>(x, b, f, tip_side, tip_margin, ws.surface, gather);
           const RimPoint p = Rim(x, f, column, tip_side, static_cast<double>(b));
           ws.rim_s.push_back((p.p_M_rim - cylinder.p_M_axis).dot(z));
         }
