@@ -358,7 +358,8 @@ TEST(RandomizedBScanPerception, SeededSubset) {
 // resolution, 8-bit voxels) as B-scans along x: 6 mm × 2.5 mm over 512 × 640 samples (11.7 µm
 // and 3.9 µm pixels), one B-scan through y = 0 or a B5 cluster 15 µm apart, with a 0.25 mm tool
 // heading +x at `elevation`, its tip 0.5 mm right of centre, `offset` off the middle plane, and
-// its end's lowest point 100 µm above the ILM.
+// its end's lowest point 100 µm above the ILM, or (`fraction` given) its tip that fraction of the
+// way from the ILM to the RPE.
 struct KnownScan {
   PhantomOptions options;
   PhantomTool tool;
@@ -367,7 +368,7 @@ struct KnownScan {
 };
 
 KnownScan MakeKnownScan(int bscans, double offset, double elevation = 30 * kDeg,
-                        bool with_tool = true) {
+                        bool with_tool = true, double fraction = kNaN) {
   KnownScan k;
   PhantomOptions& o = k.options;
   o.size = {512, bscans, 640};
@@ -377,6 +378,10 @@ KnownScan MakeKnownScan(int bscans, double offset, double elevation = 30 * kDeg,
   k.tool.tip = {0.5 * kMm, offset, 0.0};
   const Eigen::Vector3d low = LowestRimPoint(k.tool);
   k.tool.tip.z() = SurfaceZ(o, 0, low.x(), low.y()) - 100 * kUm - low.z();
+  if (!std::isnan(fraction)) {
+    const double ilm = SurfaceZ(o, 0, k.tool.tip.x(), offset);
+    k.tool.tip.z() = ilm + fraction * (SurfaceZ(o, 1, k.tool.tip.x(), offset) - ilm);
+  }
   if (with_tool) o.tool = k.tool;
   k.phantom = MakePhantom(o);
   const Volume& v = k.phantom.volume;
@@ -454,6 +459,21 @@ TEST(BScanPerceiver, MeasuresTheCenterlinesOffsetFromAClusterOfFiveBScans) {
   EXPECT_NEAR(r.rpe_depth, k.rpe_depth, 10 * kUm) << Describe(r);
   // The B-scan nearest the tip (y = 30 µm: the last).
   EXPECT_EQ(r.tip_bscan, 4) << Describe(r);
+}
+
+TEST(BScanPerceiver, FindsATipInsertedIntoTheRetina) {
+  // The subretinal approach: the tip's centre halfway from the ILM to the RPE (about 120 µm
+  // below the ILM), the shaft through the retina behind it.
+  const KnownScan k = MakeKnownScan(1, 0.0, 30 * kDeg, true, 0.5);
+  BScanPerceiver perceiver(KnownOptions());
+  const BScanPerception& r = perceiver.Perceive(k.phantom.volume);
+  ASSERT_EQ(r.status, BScanToolStatus::kOk) << Describe(r);
+  const double tip_depth = DepthOf(k.phantom.volume, k.tool.tip);
+  EXPECT_NEAR(r.tip_depth, tip_depth, 10 * kUm) << Describe(r);
+  EXPECT_NEAR(r.tip_to_ilm, k.ilm_depth - tip_depth, 10 * kUm) << Describe(r);
+  EXPECT_NEAR(r.tip_to_rpe, k.rpe_depth - tip_depth, 10 * kUm) << Describe(r);
+  // 10 µm of tip and 10 µm of surface error over the retina's thickness.
+  EXPECT_NEAR(r.depth_fraction, 0.5, 20 * kUm / (k.rpe_depth - k.ilm_depth)) << Describe(r);
 }
 
 TEST(BScanPerceiver, ReportsNoToolInTheSameBScanWithoutOne) {
