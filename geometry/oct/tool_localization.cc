@@ -25,6 +25,8 @@ using internal::SpecularLevels;
 using internal::SurfaceSample;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+// Least angle below horizontal at which a shaft is taken to descend toward its tip [rad].
+constexpr double kDescendingAngle = 5.0 * std::numbers::pi / 180.0;
 
 // The volume's axes as the localizer walks them: A-scans along `depth` (toward +z_M, deeper),
 // over the lateral grid (a, b).
@@ -664,6 +666,9 @@ TipBracket BracketTip(const Volume& volume, const Grid& g, const SurfaceMap& map
   const double depth_margin = std::max(3.0, 20e-6 / g.dd);
   const double tolerance = std::max(3.0 * g.dd, 2.0 * options.feature_distance);
   constexpr double kTopArc = 0.6;  // [rad]: cos³ of it, the return's fall, is −4.9 dB
+  const std::int64_t shadow_samples =
+      std::max<std::int64_t>(1, std::llround(options.shadow_length / g.dd));
+  const std::int64_t gap_samples = std::max<std::int64_t>(1, std::llround(options.shadow_gap / g.dd));
   const T* data = volume.voxels<T>().data();
   std::vector<std::pair<double, bool>> samples;  // (s, hit)
   for (std::int64_t ib = 0; ib < g.nb; ++ib) {
@@ -701,9 +706,32 @@ TipBracket BracketTip(const Volume& volume, const Grid& g, const SurfaceMap& map
           lit += static_cast<double>(column[j * g.sd]) >= levels.faint;
         }
         // Or a thin tissue surface just above where the shaft would be: a shaft that went on
-        // would lie inside that tissue (the tip resting on the lens, near the retina).
-        const bool tissue_above = std::isfinite(found.k) && found.k < k - tolerance / g.dd &&
-                                  found.k >= k - (2.0 * r + tolerance) / g.dd;
+        // would lie inside that tissue or against it (the tip resting on the lens, near the
+        // retina, just under the cornea) — if the beam is seen to pass the surface: lit beyond
+        // it where the shaft would be (the lens' cortex, the retina go on; dark as FindSurface
+        // judges a shadow), or the surface is the back of a tissue lit above it (the corneal
+        // endothelium under the stroma, over the aqueous). Not the front of an opaque tissue,
+        // fluid above and its own shadow beneath, in which a shaft would be hidden (the
+        // pigmented iris).
+        bool tissue_above = std::isfinite(found.k) && found.k < k - tolerance / g.dd &&
+                            found.k >= k - (2.0 * r + tolerance) / g.dd;
+        if (tissue_above) {
+          const auto lit_share = [&](std::int64_t begin, std::int64_t end) {
+            begin = std::max<std::int64_t>(begin, 0);
+            end = std::min(end, g.nd);
+            if (end <= begin) return 0.0;
+            std::int64_t n = 0;
+            for (std::int64_t j = begin; j < end; ++j) {
+              n += static_cast<double>(column[j * g.sd]) > levels.lit;
+            }
+            return static_cast<double>(n) / static_cast<double>(end - begin);
+          };
+          const auto surface = static_cast<std::int64_t>(std::floor(found.k));
+          tissue_above =
+              lit_share(first, first + shadow_samples) > options.max_lit_fraction ||
+              lit_share(surface - gap_samples - shadow_samples, surface - gap_samples) >
+                  options.max_lit_fraction;
+        }
         if (lit < 3 && !tissue_above) continue;
       }
       samples.emplace_back(s, hit);
@@ -876,12 +904,24 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
     on_shaft.push_back(cloud.p_M[i]);
     on_shaft_at_boundary.push_back(cloud.at_boundary[i]);
   }
-  // A cylinder explaining a small part of the cloud has settled on something else.
-  if (4 * static_cast<std::size_t>(shaft.count) < cloud.p_M.size()) {
+  // A cylinder explaining a small part of the cloud has settled on something else. The cloud's
+  // core — its A-scans in total shadow, whose surface is the top of whatever casts the shadow —
+  // is the shaft's top where the cloud is a shaft: most of it lies on the cylinder (the
+  // grazing sides beyond the arc and the tip's blur are the rest), while on a tissue patch or a
+  // wrong axis the cylinder meets a minority of it.
+  int core_usable = 0, core_fitted = 0;
+  for (std::size_t i = 0; i < cloud.p_M.size(); ++i) {
+    if (!cloud.core[i] || !cloud.usable[i]) continue;
+    ++core_usable;
+    core_fitted += shaft.keep[i];
+  }
+  if (4 * static_cast<std::size_t>(shaft.count) < cloud.p_M.size() ||
+      2 * core_fitted < core_usable) {
     out.status = ToolLocalizationStatus::kDegenerateFit;
     out.point_count = shaft.count;
     out.message = "the fitted cylinder holds only " + std::to_string(shaft.count) + " of the " +
-                  std::to_string(cloud.p_M.size()) + " points";
+                  std::to_string(cloud.p_M.size()) + " points (" + std::to_string(core_fitted) +
+                  " of the " + std::to_string(core_usable) + " in total shadow)";
     return out;
   }
   // Where the lateral grid resolves the shaft's width (four A-scans across it or more), the
@@ -924,6 +964,21 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
     // No end at the boundary: instruments reach into the eye from above, so the tip is deeper.
     orientation = shaft.cyl.a.z() >= 0.0 ? +1 : -1;
     note = "; no end at the boundary, axis oriented toward depth";
+  }
+  // Instruments reach the work from an incision above it (the pars plana, the limbus), so a
+  // shaft that descends is deepest at its tip: where the cloud's one end at the boundary is the
+  // deeper end, that is where the shaft leaves toward its tip, beyond the volume (its other
+  // end, not at the boundary, is where the shaft comes into view: through the cornea, from
+  // under the iris).
+  const int toward_depth = shaft.cyl.a.z() >= 0.0 ? +1 : -1;
+  if (std::abs(shaft.cyl.a.z()) >= std::sin(kDescendingAngle) && orientation == -toward_depth) {
+    out.status = ToolLocalizationStatus::kTipNotVisible;
+    out.message = "the tool cloud reaches the volume boundary at its deeper end: the tip lies "
+                  "beyond the volume";
+    out.z_M_tool = toward_depth * shaft.cyl.a;
+    out.p_M_axis = shaft.cyl.c;
+    out.point_count = shaft.count;
+    return out;
   }
   shaft.cyl.a *= orientation;
 

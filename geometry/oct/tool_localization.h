@@ -125,7 +125,10 @@ struct ToolLocalization {
 ///     (non-cylindrical features and clutter out) and within `max_arc_angle` of the beam-facing
 ///     generator; a second fit leaves out the `tip_margin` at the tip;
 ///  4. the axis from the shaft (the end of the cloud at the volume's boundary, lateral or the top
-///     of the range; failing that, the shallower end) toward the tip;
+///     of the range; failing that, the shallower end) toward the tip; instruments reach the work
+///     from an incision above it, so where that boundary end is the deeper end of a descending
+///     shaft (more than 5° below horizontal), the shaft leaves the volume toward its tip there:
+///     kTipNotVisible;
 ///  5. the tip by the cumulative-percentage method (CumulativePercentageEnd) over the points'
 ///     axial coordinates where their A-scans meet the fitted cylinder, counting the A-scans with
 ///     at least half the shaft's specular amplitude (the half-amplitude contour of the rim blurred

@@ -247,10 +247,37 @@ TEST(RandomizedLocalizationSweep, AcceptanceSet) { Sweep(300, 200, 100'000, {}, 
 // regression fails here); the acceptance bars are the acceptance set's, which it does not meet
 // yet (see the README's "Perception on randomized scans").
 TEST(RandomizedLocalization, SeededSubset) {
-  // Measured: 50 % detected (20 of 40), tip RMS 523 µm (one steep shaft's axis flipped: 2.2 mm),
-  // axis RMS 23.1°, 90 % of the tool-free volumes clean (18 of 20); one volume less each.
-  constexpr Bars kToday = {0.475, 550 * kUm, 25 * kDeg, 0.85};
+  // Measured: 52.5 % detected (21 of 40), tip RMS 523 µm (one near-vertical shaft, too faint to
+  // show, with a tissue patch taken for it: 2.2 mm), axis RMS 23.1°, all 20 tool-free volumes
+  // clean; one volume less each.
+  constexpr Bars kToday = {0.50, 550 * kUm, 25 * kDeg, 0.95};
   Sweep(40, 20, 1, {.max_voxels = 4'000'000}, kToday);
+}
+
+// Seeded volumes on which a tip was once invented, each a case whose truth the generator knows.
+// The tip lies outside the field in the first three: a shaft seen to run into the boundary at
+// its deeper end leaves toward its tip there (seeds 51 and 73: the end where it came into view,
+// through the cornea, had been taken for the tip, 2–4 mm away), and a shaft that goes on under
+// the pigmented iris is hidden there, not ended (seed 75: the iris over it had been taken for
+// the tissue it rests on). The last two are tool-free: a cylinder that meets fewer than half of
+// a cloud's A-scans in total shadow has settled on tissue (seeds 3 and 9: tissue patches of the
+// anterior segment had been reported as tools).
+TEST(RandomizedLocalization, InventsNoTipWhereTheScanShowsNone) {
+  const test::GeneratorLimits limits{.max_voxels = 4'000'000};
+  for (const std::uint64_t seed : {51, 73, 75}) {
+    const ScanConditions c =
+        test::SampleScanConditions(seed, EyeKind::kAnterior, ToolMode::kTool, limits);
+    ASSERT_FALSE(c.tip_in_field) << "seed " << seed;
+    const Outcome o = LocalizeRandomized(c);
+    EXPECT_TRUE(o.judged) << o.line;
+    EXPECT_TRUE(o.detected) << "expected tip_not_visible: " << o.line;
+  }
+  for (const std::uint64_t seed : {3, 9}) {
+    const ScanConditions c =
+        test::SampleScanConditions(seed, EyeKind::kAnterior, ToolMode::kNoTool, limits);
+    const Outcome o = LocalizeRandomized(c);
+    EXPECT_FALSE(o.false_tool) << o.line;
+  }
 }
 
 // The generator itself.
