@@ -185,6 +185,9 @@ struct BScanPerceiver::Workspace {
   std::vector<double> rim_s;
   // Tissue profiles: mean dB, mean linear intensity, prefix sums, stretch minima.
   std::vector<float> db, linear, prefix, stretch, minima, block;
+  // Each position's profiles (kMaxPositions × (rows + 1)) and the ILM-aligned means.
+  std::vector<float> position_db, position_linear, aligned_db, aligned_linear;
+  std::array<std::int64_t, kMaxPositions> position_ilm_row{};
   std::vector<std::uint8_t> clear;  // A-scans of the tissue B-scan clear of the tool
   std::array<double, kMaxPositions> pos_u{}, ilm{}, rpe{}, fit_scratch{};
   std::array<std::uint8_t, kMaxPositions> keep_ilm{}, keep_rpe{};
@@ -259,9 +262,12 @@ BScanPerceiver::BScanPerceiver(const BScanPerceptionOptions& options)
   w.keep.resize(static_cast<std::size_t>(options.max_columns));
   w.points.reserve(ascans);
   w.rim_s.reserve(static_cast<std::size_t>(options.max_bscans));
-  for (auto* v : {&w.db, &w.linear, &w.prefix, &w.stretch, &w.minima, &w.block}) {
+  for (auto* v : {&w.db, &w.linear, &w.prefix, &w.stretch, &w.minima, &w.block, &w.aligned_db,
+                  &w.aligned_linear}) {
     v->resize(rows + 1);
   }
+  w.position_db.resize(static_cast<std::size_t>(kMaxPositions) * (rows + 1));
+  w.position_linear.resize(static_cast<std::size_t>(kMaxPositions) * (rows + 1));
   w.clear.resize(static_cast<std::size_t>(options.max_columns));
   w.lut16.resize(65536);
 }
@@ -504,27 +510,38 @@ void Profile(const Context& x, std::int64_t b, std::int64_t first, std::int64_t 
   }
 }
 
-// The steepest rise of the linear profile between rows lo and hi: the sub-row position of the
-// edge (between samples z and z + 1 at z + ½), or NaN.
-double SteepestRise(const float* linear, std::int64_t nd, std::int64_t lo, std::int64_t hi) {
-  lo = std::max<std::int64_t>(1, lo);
-  hi = std::min<std::int64_t>(nd - 3, hi);
-  if (hi < lo) return kNaN;
-  std::int64_t best = lo;
-  float best_g = -std::numeric_limits<float>::infinity();
-  for (std::int64_t z = lo; z <= hi; ++z) {
-    const float g = linear[z + 1] - linear[z];
-    if (g > best_g) {
-      best_g = g;
-      best = z;
-    }
+// The edge of a step from dark to bright in the linear profile: where the profile (a 3-sample
+// running mean) first rises, within rows [lo, hi], through the middle between the dark level
+// (the mean over rows [dark_begin, dark_end)) and the bright level (the mean over [bright_begin,
+// bright_end)), interpolated between samples; NaN if it does not. A step blurred by a symmetric
+// point-spread function passes its middle at the step; the steepest rise would lie deeper, where
+// the bright side's multiplicative speckle makes the largest differences.
+double HalfRise(const float* linear, std::int64_t nd, std::int64_t dark_begin,
+                std::int64_t dark_end, std::int64_t bright_begin, std::int64_t bright_end,
+                std::int64_t lo, std::int64_t hi) {
+  if (dark_begin < 0 || dark_end <= dark_begin || bright_end > nd || bright_end <= bright_begin ||
+      lo < 1 || hi > nd - 2 || hi <= lo) {
+    return kNaN;
   }
-  if (!(best_g > 0.0f)) return kNaN;
-  const double gm = linear[best] - linear[best - 1], gp = linear[best + 2] - linear[best + 1];
-  const double denominator = gm - 2.0 * best_g + gp;
-  double offset = denominator < 0.0 ? 0.5 * (gm - gp) / denominator : 0.0;
-  offset = std::clamp(offset, -0.5, 0.5);
-  return static_cast<double>(best) + 0.5 + offset;
+  double low = 0.0, high = 0.0;
+  for (std::int64_t k = dark_begin; k < dark_end; ++k) low += linear[k];
+  for (std::int64_t k = bright_begin; k < bright_end; ++k) high += linear[k];
+  low /= static_cast<double>(dark_end - dark_begin);
+  high /= static_cast<double>(bright_end - bright_begin);
+  if (!(high > low)) return kNaN;
+  const double half = 0.5 * (low + high);
+  const auto smooth = [&](std::int64_t k) {
+    return (linear[k - 1] + linear[k] + linear[k + 1]) / 3.0;
+  };
+  double previous = smooth(lo);
+  for (std::int64_t k = lo + 1; k <= hi; ++k) {
+    const double v = smooth(k);
+    if (v >= half && previous < half) {
+      return static_cast<double>(k - 1) + (half - previous) / (v - previous);
+    }
+    previous = v;
+  }
+  return kNaN;
 }
 
 }  // namespace
@@ -577,18 +594,33 @@ void BScanPerceiver::Run(const Context& x) {
     return;
   }
   const internal::SpecularLevels levels = internal::MakeSpecularLevels<T>(
-      background, bright, o.tool.threshold_fraction, o.tool.low_threshold_fraction);
+      background, bright, o.tool.threshold_fraction, o.tool.low_threshold_fraction,
+      internal::kNoiseSpreadDb / x.db_per_unit);
 
   // 2. The tool's surface in each A-scan.
   const std::int64_t gap = Samples(o.tool.shadow_gap, dd, 1);
   const std::int64_t length = Samples(o.tool.shadow_length, dd, 1);
   const std::int64_t half_window = Samples(20e-6, dd, 2);
   const std::int64_t max_extent = Samples(o.tool.max_surface_extent, dd, 1);
+  // Metal is opaque: beneath the tool there is only noise, down to the bottom of the range —
+  // no more of it lit than the shadow window allows (FindSurface's total shadow is relative to
+  // the bright level; tissue that the scan shows faintly, under a floater or a bright layer,
+  // would pass it).
+  const double lit = levels.lit;
   for (std::int64_t b = 0; b < nb; ++b) {
     for (std::int64_t c = 0; c < nc; ++c) {
-      ws.surface[static_cast<std::size_t>(b * nc + c)] = internal::FindSurface(
-          AScan<T>(x, b, c, gather), nd, levels, gap, length, max_extent, o.tool.max_lit_fraction,
-          half_window);
+      const T* a = AScan<T>(x, b, c, gather);
+      internal::SurfaceSample s = internal::FindSurface(a, nd, levels, gap, length, max_extent,
+                                                        o.tool.max_lit_fraction, half_window);
+      if (s.total_shadow) {
+        const auto begin = std::min<std::int64_t>(nd, static_cast<std::int64_t>(s.k) + 2 * gap);
+        std::int64_t lit_count = 0;
+        for (std::int64_t k = begin; k < nd; ++k) lit_count += static_cast<double>(a[k]) > lit;
+        s.total_shadow = nd - begin < length ||
+                         static_cast<double>(lit_count) <=
+                             o.tool.max_lit_fraction * static_cast<double>(nd - begin);
+      }
+      ws.surface[static_cast<std::size_t>(b * nc + c)] = s;
     }
   }
   const auto tool_like = [&](std::int64_t b, std::int64_t c) {
@@ -640,6 +672,52 @@ void BScanPerceiver::Run(const Context& x) {
     return;
   }
   r.tool_columns = static_cast<int>(main_count);
+  // 4. The main B-scan's line, its ends and its rim.
+  const std::int64_t tip_margin = Samples(2.0 * o.tool.lateral_resolution, dx, 1);
+  {
+    // A shadow is a lateral contrast: the A-scans beside the run (beyond the blur of its rims)
+    // show tissue beneath the depth of the run's end there, where the run's show none. The
+    // deepest bright layer whose signal dies out in depth (the RPE over an attenuating choroid
+    // on a weak scan) is dark beneath in every A-scan alike, and is no tool.
+    const std::int64_t begin = ws.run_begin[static_cast<std::size_t>(main)];
+    const std::int64_t end = ws.run_end[static_cast<std::size_t>(main)];
+    const std::int64_t beside = Samples(300e-6, dx, 3);
+    // Share of lit samples from `from` down in A-scans edge + side·j, j in [j0, j1].
+    const auto lit_share = [&](std::int64_t edge, int side, std::int64_t j0, std::int64_t j1,
+                               std::int64_t from, bool inside) {
+      std::int64_t lit_count = 0, samples = 0;
+      for (std::int64_t j = j0; j <= j1; ++j) {
+        const std::int64_t c = edge + side * j;
+        if (c < 0 || c >= nc || (c >= begin && c <= end) != inside) continue;
+        const T* a = AScan<T>(x, main, c, gather);
+        for (std::int64_t k = from; k < nd; ++k) lit_count += static_cast<double>(a[k]) > lit;
+        samples += nd - from;
+      }
+      return samples > 0 ? static_cast<double>(lit_count) / static_cast<double>(samples) : -1.0;
+    };
+    bool judged = false, shadow = false;
+    for (const int side : {-1, +1}) {
+      const std::int64_t edge = side < 0 ? begin : end;
+      const double k_edge = ws.surface[static_cast<std::size_t>(main * nc + edge)].k;
+      const auto from = std::min<std::int64_t>(nd, static_cast<std::int64_t>(k_edge) + 2 * gap);
+      if (nd - from < length) continue;
+      const double outside =
+          lit_share(edge, side, tip_margin + 1, tip_margin + beside, from, false);
+      // Inside: the run's A-scans behind its rim's blur (side·j with j < 0 looks back in), or
+      // the whole run where it is no wider than that blur.
+      double inside =
+          lit_share(edge, side, -(tip_margin + beside), -(tip_margin + 1), from, true);
+      if (inside < 0.0) inside = lit_share(edge, side, -(end - begin), 0, from, true);
+      if (outside < 0.0 || inside < 0.0) continue;
+      judged = true;
+      shadow = shadow || outside >= std::max(2.0 * inside, inside + 0.05);
+    }
+    if (judged && !shadow) {
+      r.status = BScanToolStatus::kNoTool;
+      r.reason = "the A-scans beside the surface are as dark beneath it: no shadow, no tool";
+      return;
+    }
+  }
   constexpr std::int64_t kMinColumns = 5;
   if (main_count < kMinColumns) {
     r.status = BScanToolStatus::kTooFewPoints;
@@ -647,8 +725,6 @@ void BScanPerceiver::Run(const Context& x) {
     return;
   }
 
-  // 4. The main B-scan's line, its ends and its rim.
-  const std::int64_t tip_margin = Samples(2.0 * o.tool.lateral_resolution, dx, 1);
   const auto run = [&](std::int64_t b) {
     return std::array<std::int64_t, 2>{ws.run_begin[static_cast<std::size_t>(b)],
                                        ws.run_end[static_cast<std::size_t>(b)]};
@@ -666,7 +742,12 @@ void BScanPerceiver::Run(const Context& x) {
     return;
   }
   const double extent = static_cast<double>(fit.end - fit.begin) * dx;
-  if (extent < 4.0 * o.tool.shaft_radius && std::abs(fit.curvature) * o.tool.shaft_radius > 0.5) {
+  // A plane at an angle φ to the axis (seen from above) cuts the cylinder in an ellipse whose top
+  // bends by sin²φ / r and spans 2r / sin φ; along the axis (φ = 0) the top is straight. From
+  // φ = 15° on, the B-scan crosses the shaft and its end is no tip.
+  constexpr double kSinCrossing = 0.25881904510252074;  // sin 15°
+  if (extent < 2.0 * o.tool.shaft_radius / kSinCrossing &&
+      std::abs(fit.curvature) * o.tool.shaft_radius > kSinCrossing * kSinCrossing) {
     r.status = BScanToolStatus::kTipNotVisible;
     r.reason = "the B-scan crosses the shaft";
     return;
@@ -745,8 +826,13 @@ void BScanPerceiver::Run(const Context& x) {
           std::nth_element(ws.rim_s.begin(), ws.rim_s.begin() + static_cast<std::ptrdiff_t>(ws.rim_s.size() / 2),
                            ws.rim_s.end());
           const double s = ws.rim_s[ws.rim_s.size() / 2];
-          r.p_M_tip = cylinder.p_M_axis + s * z;
-          r.z_M_tool = z;
+          // The main B-scan cuts the shaft, so its centerline lies within a radius of that
+          // plane's estimate; a cylinder farther off has settled on something else.
+          const Eigen::Vector3d p = cylinder.p_M_axis + s * z;
+          if ((p - r.p_M_tip).norm() <= o.tool.shaft_radius) {
+            r.p_M_tip = p;
+            r.z_M_tool = z;
+          }
         }
       }
     }
@@ -756,12 +842,17 @@ void BScanPerceiver::Run(const Context& x) {
   const Eigen::Vector3d tip_index = x.volume->MToIndex(r.p_M_tip);
   r.tip_depth = tip_index[l.depth_axis] * dd;
   const auto bt = std::clamp<std::int64_t>(std::llround(tip_index[l.lateral_axes[1]]), 0, nb - 1);
+  r.tip_bscan = static_cast<int>(bt);
   const double c_tip = tip_index[l.lateral_axes[0]];
   const std::int64_t margin = Samples(2.0 * o.tool.lateral_resolution, dx, 1) + 1;
   std::uint8_t* clear = ws.clear.data();
+  // Clear of the tool: outside its run, any A-scan with a seed-bright shadowed surface (the
+  // shaft where its run broke off), and the blur of their rims (A-scans in the shadow of its end
+  // face beyond the rim show no retina and are left out by the ILM's test).
   std::fill(clear, clear + nc, std::uint8_t{1});
   for (std::int64_t c = 0; c < nc; ++c) {
-    if (!tool_like(bt, c)) continue;
+    const internal::SurfaceSample& sc = ws.surface[static_cast<std::size_t>(bt * nc + c)];
+    if (!tool_like(bt, c) || !(sc.amplitude >= levels.threshold)) continue;
     for (std::int64_t j = std::max<std::int64_t>(0, c - margin);
          j <= std::min<std::int64_t>(nc - 1, c + margin); ++j) {
       clear[j] = 0;
@@ -798,7 +889,6 @@ void BScanPerceiver::Run(const Context& x) {
   const std::int64_t band = Samples(5e-6, dd, 1), beneath = Samples(10e-6, dd, 1);
   const std::int64_t span = Samples(40e-6, dd, beneath + 1);
   float* db = ws.db.data();
-  float* linear = ws.linear.data();
   float* prefix = ws.prefix.data();
   float* stretch = ws.stretch.data();
   float* minima = ws.minima.data();
@@ -809,7 +899,11 @@ void BScanPerceiver::Run(const Context& x) {
   };
   int positions = 0;
   const auto measure = [&](std::int64_t first) {
+    const std::size_t i = static_cast<std::size_t>(positions);
+    const std::size_t stride = static_cast<std::size_t>(o.max_rows) + 1;
+    float* linear = ws.position_linear.data() + i * stride;
     Profile<T>(x, bt, first, group, clear, ws.lut8.data(), ws.lut16.data(), db, linear, gather);
+    std::copy(db, db + nd, ws.position_db.data() + i * stride);
     prefix[0] = 0.0f;
     for (std::int64_t k = 0; k < nd; ++k) prefix[k + 1] = prefix[k] + db[k];
     // ILM: the first strong step from the dark vitreous to the retina's signal (the mean of the
@@ -834,37 +928,16 @@ void BScanPerceiver::Run(const Context& x) {
         z_ilm = z;
         break;
       }
-      if (z_ilm >= 0) ilm = SteepestRise(linear, nd, z_ilm - near, z_ilm + near / 2);
-    }
-    double rpe = kNaN;
-    if (z_ilm >= 0) {
-      // RPE: the brightest thin band with no dark layer within `span` beneath it.
-      const std::int64_t n2 = nd - beneath + 1;
-      for (std::int64_t t = 0; t < n2; ++t) stretch[t] = mean(t, t + beneath);
-      const auto win2 = static_cast<int>(span - beneath + 1);
-      if (n2 >= win2) {
-        SlidingMinimum(stretch, static_cast<int>(n2), win2, ws.block.data(), minima);
-        const std::int64_t lo = z_ilm + Samples(60e-6, dd, 1);
-        const std::int64_t hi =
-            std::min<std::int64_t>(z_ilm + Samples(700e-6, dd, 1), n2 - win2 - band - 1);
-        float best_band = -std::numeric_limits<float>::infinity();
-        std::int64_t z_rpe = -1;
-        for (std::int64_t z = lo; z <= hi; ++z) {
-          const float v = mean(z - band, z + band + 1) + minima[z + band + 1];
-          if (v > best_band) {
-            best_band = v;
-            z_rpe = z;
-          }
-        }
-        if (z_rpe >= 0) rpe = SteepestRise(linear, nd, z_rpe - Samples(20e-6, dd, 2), z_rpe);
+      // The bright side: the nerve-fibre layer just beneath the step.
+      if (z_ilm >= 0) {
+        ilm = HalfRise(linear, nd, z_ilm - near - dark, z_ilm - near, z_ilm + near,
+                       z_ilm + 2 * near, z_ilm - near, z_ilm + near);
       }
     }
-    const std::size_t i = static_cast<std::size_t>(positions);
+    ws.position_ilm_row[i] = std::isfinite(ilm) ? z_ilm : -1;
     ws.pos_u[i] = (static_cast<double>(first) + 0.5 * static_cast<double>(group - 1) - c_tip) * dx;
     ws.ilm[i] = ilm * dd;
-    ws.rpe[i] = rpe * dd;
     ws.keep_ilm[i] = std::isfinite(ilm) ? 1 : 0;
-    ws.keep_rpe[i] = std::isfinite(rpe) ? 1 : 0;
     ++positions;
   };
   // Groups of `group` clear A-scans walking outward from the tip on both sides, alternating.
@@ -891,6 +964,108 @@ void BScanPerceiver::Run(const Context& x) {
       for (std::int64_t j = first; j < first + group; ++j) all_clear = all_clear && clear[j];
       next[side] = dir > 0 ? first + group : first - 1;
       if (all_clear) measure(first);
+    }
+  }
+  // RPE: the retina's thickness varies slowly, so the profiles aligned on their ILM and averaged
+  // show its layers with the speckle averaged out. Its inner boundary is the step into the
+  // brightest thin band with no dark layer beneath (the RPE over the choroid; the ellipsoid zone
+  // lies over the dark outer segments), its depth below the ILM the retina's thickness; each
+  // position's RPE is its ILM plus that thickness.
+  {
+    const std::size_t stride = static_cast<std::size_t>(o.max_rows) + 1;
+    const std::int64_t span_rows = Samples(700e-6, dd, 1);
+    float* adb = ws.aligned_db.data();
+    float* alin = ws.aligned_linear.data();
+    std::int64_t length_rows = span_rows + dark + near;  // aligned rows: t = −(dark + near) …
+    const std::int64_t t0 = dark + near;
+    int used = 0;
+    for (int i = 0; i < positions; ++i) {
+      const std::int64_t z = ws.position_ilm_row[static_cast<std::size_t>(i)];
+      if (z < 0) continue;
+      length_rows = std::min(length_rows, nd - (z - t0));
+    }
+    std::fill(adb, adb + std::max<std::int64_t>(0, length_rows), 0.0f);
+    std::fill(alin, alin + std::max<std::int64_t>(0, length_rows), 0.0f);
+    for (int i = 0; i < positions; ++i) {
+      const std::int64_t z = ws.position_ilm_row[static_cast<std::size_t>(i)];
+      if (z < 0 || z - t0 < 0) continue;
+      const float* pdb = ws.position_db.data() + static_cast<std::size_t>(i) * stride;
+      const float* plin = ws.position_linear.data() + static_cast<std::size_t>(i) * stride;
+      for (std::int64_t t = 0; t < length_rows; ++t) {
+        adb[t] += pdb[z - t0 + t];
+        alin[t] += plin[z - t0 + t];
+      }
+      ++used;
+    }
+    double thickness = kNaN;  // rows from the aligned ILM edge to the RPE's
+    if (used > 0 && length_rows > t0 + Samples(100e-6, dd, 1)) {
+      for (std::int64_t t = 0; t < length_rows; ++t) {
+        adb[t] /= static_cast<float>(used);
+        alin[t] /= static_cast<float>(used);
+      }
+      prefix[0] = 0.0f;
+      for (std::int64_t k = 0; k < length_rows; ++k) prefix[k + 1] = prefix[k] + adb[k];
+      const auto amean = [&](std::int64_t p, std::int64_t q) {
+        p = std::clamp<std::int64_t>(p, 0, length_rows);
+        q = std::clamp<std::int64_t>(q, 0, length_rows);
+        return q > p ? (prefix[q] - prefix[p]) / static_cast<float>(q - p) : 0.0f;
+      };
+      const std::int64_t n2 = length_rows - beneath + 1;
+      for (std::int64_t t = 0; t < n2; ++t) stretch[t] = amean(t, t + beneath);
+      const auto win2 = static_cast<int>(span - beneath + 1);
+      if (n2 >= win2) {
+        SlidingMinimum(stretch, static_cast<int>(n2), win2, ws.block.data(), minima);
+        const std::int64_t lo = t0 + Samples(60e-6, dd, 1);
+        const std::int64_t hi = n2 - win2 - band - 1;
+        float best_band = -std::numeric_limits<float>::infinity();
+        std::int64_t t_rpe = -1;
+        for (std::int64_t t = lo; t <= hi; ++t) {
+          const float v = amean(t - band, t + band + 1) + minima[t + band + 1];
+          if (v > best_band) {
+            best_band = v;
+            t_rpe = t;
+          }
+        }
+        const double ilm_edge = HalfRise(alin, length_rows, t0 - near - dark, t0 - near,
+                                         t0 + near, t0 + 2 * near, t0 - near, t0 + near);
+        // The band's bright level: its own samples (it is thin); the dark: the outer segments
+        // above it.
+        const std::int64_t reach = Samples(10e-6, dd, 2);
+        const std::int64_t top = t_rpe - band;  // the band's first row
+        const double rpe_edge =
+            t_rpe >= 0 ? HalfRise(alin, length_rows, top - reach - Samples(15e-6, dd, 2),
+                                  top - reach, top, t_rpe + band + 1, top - reach, t_rpe)
+                       : kNaN;
+        thickness = rpe_edge - ilm_edge;
+      }
+    }
+    // Each position's own step into the band, within a few samples of its ILM plus that
+    // thickness (the thickness varies a little across the window).
+    const std::int64_t reach = Samples(10e-6, dd, 2);
+    for (int i = 0; i < positions; ++i) {
+      const std::size_t j = static_cast<std::size_t>(i);
+      ws.rpe[j] = kNaN;
+      const std::int64_t z = ws.position_ilm_row[j];
+      if (z >= 0 && std::isfinite(thickness)) {
+        const float* plin = ws.position_linear.data() + j * stride;
+        const auto guess = static_cast<std::int64_t>(std::llround(ws.ilm[j] / dd + thickness));
+        const double own = HalfRise(plin, nd, guess - 2 * reach - Samples(15e-6, dd, 2),
+                                    guess - 2 * reach, guess + band, guess + 3 * band + 1,
+                                    guess - reach, guess + reach);
+        ws.rpe[j] = (std::isfinite(own) ? own : ws.ilm[j] / dd + thickness) * dd;
+      }
+      ws.keep_rpe[j] = std::isfinite(ws.rpe[j]) ? 1 : 0;
+    }
+  }
+  // The lines through the nearest five positions where each surface was found (the positions
+  // come nearest first): the fundus curves, and a line over the whole window would miss it at
+  // the tip by the sagitta.
+  constexpr int kNearest = 5;
+  for (auto* keep : {&ws.keep_ilm, &ws.keep_rpe}) {
+    int kept = 0;
+    for (int i = 0; i < positions; ++i) {
+      std::uint8_t& k = (*keep)[static_cast<std::size_t>(i)];
+      if (k && ++kept > kNearest) k = 0;
     }
   }
   const double tolerance = std::max(2.0 * dd, 5e-6);

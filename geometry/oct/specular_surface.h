@@ -43,18 +43,30 @@ struct SpecularLevels {
   double saturation = std::numeric_limits<double>::infinity();  // clipped samples
 };
 
+/// How far above the 25th percentile of noise its 97th lies in a log display [dB]: the
+/// magnitude of complex Gaussian noise is Rayleigh distributed, P(A > a) = exp(−a²/2σ²), so the
+/// percentiles are σ·√(−2 ln 0.75) and σ·√(−2 ln 0.03): 20·log10(2.648 / 0.759) = 10.9 dB.
+inline constexpr double kNoiseSpreadDb = 10.9;
+
 /// The levels from the background (noise floor) and bright level of a scan, with the seed and
 /// growth thresholds as fractions of the height between them (ToolLocalizationOptions).
+/// `noise_spread` (voxel units; 0: none) raises `lit` to at least that far above the background:
+/// a sample counts as lit only where noise seldom reaches (kNoiseSpreadDb over the display's dB
+/// per unit) — on a display that does not clip the noise at a black level (dB voxels), a lit
+/// level a fifth of the way to the threshold lies within the noise's own spread.
 template <typename T>
 [[nodiscard]] SpecularLevels MakeSpecularLevels(double background, double bright,
-                                                double threshold_fraction, double low_fraction) {
+                                                double threshold_fraction, double low_fraction,
+                                                double noise_spread = 0.0) {
   SpecularLevels levels;
   levels.background = background;
   levels.bright = bright;
   const double height = levels.bright - levels.background;
   levels.threshold = levels.background + threshold_fraction * height;
   levels.low = levels.background + low_fraction * height;
-  levels.lit = levels.background + 0.2 * (levels.threshold - levels.background);
+  levels.lit = levels.background + std::max(0.2 * (levels.threshold - levels.background),
+                                            std::min(noise_spread, 0.5 * (levels.threshold -
+                                                                          levels.background)));
   levels.faint = levels.background + 0.5 * (levels.threshold - levels.background);
   levels.fit_floor = levels.background + 0.25 * height;
   if constexpr (std::is_integral_v<T>) {
