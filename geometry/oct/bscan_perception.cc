@@ -602,25 +602,12 @@ void BScanPerceiver::Run(const Context& x) {
   const std::int64_t length = Samples(o.tool.shadow_length, dd, 1);
   const std::int64_t half_window = Samples(20e-6, dd, 2);
   const std::int64_t max_extent = Samples(o.tool.max_surface_extent, dd, 1);
-  // Metal is opaque: beneath the tool there is only noise, down to the bottom of the range —
-  // no more of it lit than the shadow window allows (FindSurface's total shadow is relative to
-  // the bright level; tissue that the scan shows faintly, under a floater or a bright layer,
-  // would pass it).
   const double lit = levels.lit;
   for (std::int64_t b = 0; b < nb; ++b) {
     for (std::int64_t c = 0; c < nc; ++c) {
-      const T* a = AScan<T>(x, b, c, gather);
-      internal::SurfaceSample s = internal::FindSurface(a, nd, levels, gap, length, max_extent,
-                                                        o.tool.max_lit_fraction, half_window);
-      if (s.total_shadow) {
-        const auto begin = std::min<std::int64_t>(nd, static_cast<std::int64_t>(s.k) + 2 * gap);
-        std::int64_t lit_count = 0;
-        for (std::int64_t k = begin; k < nd; ++k) lit_count += static_cast<double>(a[k]) > lit;
-        s.total_shadow = nd - begin < length ||
-                         static_cast<double>(lit_count) <=
-                             o.tool.max_lit_fraction * static_cast<double>(nd - begin);
-      }
-      ws.surface[static_cast<std::size_t>(b * nc + c)] = s;
+      ws.surface[static_cast<std::size_t>(b * nc + c)] = internal::FindSurface(
+          AScan<T>(x, b, c, gather), nd, levels, gap, length, max_extent, o.tool.max_lit_fraction,
+          half_window);
     }
   }
   const auto tool_like = [&](std::int64_t b, std::int64_t c) {
