@@ -140,6 +140,54 @@ bool RobustLine(const double* u, const double* w, std::uint8_t* keep, double* sc
   return true;
 }
 
+// A line through at most kMaxPositions points that a few gross outliers do not move (a floater
+// or the haze taken for the ILM at one position): Theil–Sen (the median of the pairwise slopes,
+// then the median intercept) finds the outliers — points farther from it than three times
+// `tolerance` or the residuals' robust spread — and RobustLine through the rest is the line
+// (Theil–Sen's own estimate scatters more over a handful of points). False with fewer than two.
+bool SmallRobustLine(const double* u, const double* w, std::uint8_t* keep, int n,
+                     double tolerance, double* a, double* b) {
+  std::array<double, kMaxPositions * (kMaxPositions - 1) / 2> slopes{};
+  std::array<double, kMaxPositions> values{};
+  n = std::min(n, kMaxPositions);
+  int m = 0;
+  for (int i = 0; i < n; ++i) {
+    for (int j = i + 1; j < n; ++j) {
+      if (keep[i] && keep[j] && u[j] != u[i]) slopes[m++] = (w[j] - w[i]) / (u[j] - u[i]);
+    }
+  }
+  int k = 0;
+  for (int i = 0; i < n; ++i) k += keep[i];
+  if (k < 2) return false;
+  *b = 0.0;
+  if (m > 0) {
+    std::nth_element(slopes.begin(), slopes.begin() + m / 2, slopes.begin() + m);
+    *b = slopes[m / 2];
+  }
+  k = 0;
+  for (int i = 0; i < n; ++i) {
+    if (keep[i]) values[k++] = w[i] - *b * u[i];
+  }
+  std::nth_element(values.begin(), values.begin() + k / 2, values.begin() + k);
+  *a = values[k / 2];
+  k = 0;
+  for (int i = 0; i < n; ++i) {
+    if (keep[i]) values[k++] = std::abs(w[i] - (*a + *b * u[i]));
+  }
+  std::nth_element(values.begin(), values.begin() + k / 2, values.begin() + k);
+  const double limit = 3.0 * std::max(tolerance, 1.4826 * values[k / 2]);
+  for (int i = 0; i < n; ++i) {
+    if (keep[i] && std::abs(w[i] - (*a + *b * u[i])) > limit) keep[i] = 0;
+  }
+  const double a0 = *a, b0 = *b;
+  std::array<double, kMaxPositions> scratch{};
+  if (!RobustLine(u, w, keep, scratch.data(), n, tolerance, a, b)) {
+    *a = a0;
+    *b = b0;
+  }
+  return true;
+}
+
 // out[i] = min(v[i … i + window − 1]) for i in [0, n − window] (van Herk / Gil–Werman: two
 // passes over blocks of `window`), with `scratch` of n values.
 void SlidingMinimum(const float* v, int n, int window, float* scratch, float* out) {
@@ -189,7 +237,7 @@ struct BScanPerceiver::Workspace {
   std::vector<float> position_db, position_linear, aligned_db, aligned_linear;
   std::array<std::int64_t, kMaxPositions> position_ilm_row{};
   std::vector<std::uint8_t> clear;  // A-scans of the tissue B-scan clear of the tool
-  std::array<double, kMaxPositions> pos_u{}, ilm{}, rpe{}, fit_scratch{};
+  std::array<double, kMaxPositions> pos_u{}, ilm{}, rpe{};
   std::array<std::uint8_t, kMaxPositions> keep_ilm{}, keep_rpe{};
   // Linear intensity of each integer level, for the dB per unit they were made for.
   std::array<float, 256> lut8{};
@@ -1059,14 +1107,14 @@ void BScanPerceiver::Run(const Context& x) {
   double a = 0.0, slope = 0.0;
   int found = 0;
   for (int i = 0; i < positions; ++i) found += ws.keep_ilm[static_cast<std::size_t>(i)];
-  if (found >= 2 && RobustLine(ws.pos_u.data(), ws.ilm.data(), ws.keep_ilm.data(),
-                               ws.fit_scratch.data(), positions, tolerance, &a, &slope)) {
+  if (found >= 2 && SmallRobustLine(ws.pos_u.data(), ws.ilm.data(), ws.keep_ilm.data(),
+                                    positions, tolerance, &a, &slope)) {
     r.ilm_depth = a;
   }
   found = 0;
   for (int i = 0; i < positions; ++i) found += ws.keep_rpe[static_cast<std::size_t>(i)];
-  if (found >= 2 && RobustLine(ws.pos_u.data(), ws.rpe.data(), ws.keep_rpe.data(),
-                               ws.fit_scratch.data(), positions, tolerance, &a, &slope)) {
+  if (found >= 2 && SmallRobustLine(ws.pos_u.data(), ws.rpe.data(), ws.keep_rpe.data(),
+                                    positions, tolerance, &a, &slope)) {
     r.rpe_depth = a;
   }
   r.tip_to_ilm = r.ilm_depth - r.tip_depth;

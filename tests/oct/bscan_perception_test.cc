@@ -336,19 +336,37 @@ std::string Describe(const BScanPerception& r) {
 TEST(RandomizedBScanPerception, SeededSubset) {
   // Measured: 21 of 24 detected (87.5 %); tip depth RMS 31.9 µm (steep shafts on coarse lateral
   // pixels rule it: the rim's gap along the axis projects onto depth by the tangent of the
-  // elevation), median 5.0 µm; 3-D RMS 41.3 µm; tip→ILM RMS 39.0 µm (median 10.6), tip→RPE RMS
-  // 31.4 µm (median 10.8); both surfaces measured under 20 of the 21 tips; all 12 tool-free
+  // elevation), median 5.0 µm; 3-D RMS 41.3 µm; tip→ILM RMS 39.5 µm (median 11.0), tip→RPE RMS
+  // 32.4 µm (median 14.1); both surfaces measured under 20 of the 21 tips; all 12 tool-free
   // B-scans clean. Margins: one case on each rate, 10 % on each RMS, 3 µm on each median.
   constexpr Bars kToday = {.min_detection = 20.0 / 24,
                            .max_tip_depth_rms = 35 * kUm,
                            .max_tip_depth_median = 8.0 * kUm,
                            .max_tip_rms = 45.5 * kUm,
-                           .max_ilm_rms = 43 * kUm,
-                           .max_rpe_rms = 34.5 * kUm,
-                           .max_surface_median = 13.8 * kUm,
+                           .max_ilm_rms = 43.5 * kUm,
+                           .max_rpe_rms = 35.7 * kUm,
+                           .max_surface_median = 17.1 * kUm,
                            .min_surfaces_found = 19.0 / 21,
                            .min_tool_free_clean = 11.0 / 12};
   Sweep(24, 12, 1, kToday);
+}
+
+// Acceptance-set B-scans on which one measurement position took something else for the ILM (a
+// floater, the haze) and the line through five positions was thrown 0.36–0.87 mm off (seeds
+// 100052, 100078, 100119): a line that a gross outlier cannot move keeps the surfaces to their
+// truth. The bounds catch such failures, not the acceptance's 10 µm (today 4–16 µm for the ILM,
+// 24–36 µm for the RPE).
+TEST(RandomizedBScanPerception, AnOutlierAmongThePositionsDoesNotMoveTheSurfaces) {
+  for (const std::uint64_t seed : {100052, 100078, 100119}) {
+    const BScanConditions c = test::SampleBScanConditions(seed, ToolMode::kTool);
+    const RandomizedBScan scan = test::MakeRandomizedBScan(c);
+    BScanPerceiver perceiver(
+        OptionsFor(c.tool.shaft_radius, c.image.voxel_type, c.image.dynamic_range_db));
+    const BScanPerception& r = perceiver.Perceive(scan.phantom.volume);
+    ASSERT_EQ(r.status, BScanToolStatus::kOk) << scan.description;
+    EXPECT_NEAR(r.ilm_depth, scan.truth.ilm_depth, 30 * kUm) << scan.description;
+    EXPECT_NEAR(r.rpe_depth, scan.truth.rpe_depth, 50 * kUm) << scan.description;
+  }
 }
 
 // ---------------------------------------------------------------------------------------------
