@@ -39,13 +39,11 @@ const Phantom& Scan(std::int64_t count) {
   tool.shaft_radius = kRadius;
   tool.axis = Eigen::Vector3d(-std::cos(elevation), 0.0, std::sin(elevation));
   const std::int64_t column = 300, row = count / 2;
-  const Eigen::Vector3d p_M =
-      bare.volume.IndexToM(Eigen::Vector3d(0.0, static_cast<double>(column),
-                                           static_cast<double>(row)));
+  const Eigen::Vector3d p_M = bare.volume.IndexToM(
+      Eigen::Vector3d(0.0, static_cast<double>(column), static_cast<double>(row)));
   const double ilm = bare.surfaces[0].geometric.at(column, row);
-  tool.tip = Eigen::Vector3d(p_M.x(), p_M.y(),
-                             bare.volume.origin().z() + ilm - 50e-6 -
-                                 kRadius * std::cos(elevation));
+  tool.tip = Eigen::Vector3d(
+      p_M.x(), p_M.y(), bare.volume.origin().z() + ilm - 50e-6 - kRadius * std::cos(elevation));
   o.tool = tool;
   scan = std::make_unique<Phantom>(MakePhantom(o));
   return *scan;

@@ -24,22 +24,24 @@ namespace sclera {
 //  2. per A-scan the tool's specular surface with its shadow (internal::FindSurface, shared
 //     with LocalizeTool);
 //  3. per B-scan the longest run of neighbouring A-scans whose surface is in total shadow and
-//     continuous in depth, holding a seed above the threshold: the tool's top;
+//     continuous in depth, holding a seed above the threshold: the tool's top — if the A-scans
+//     beside it show tissue beneath where its own show only noise (a shadow is a lateral
+//     contrast);
 //  4. the top's line in the plane (robust least squares), its ends: an end at the B-scan's side
-//     or at the top of the range is the shaft, the other is the tip; the tip's rim where the
-//     specular amplitude falls to half the shaft's (the half-amplitude contour of an edge
-//     blurred by the lateral point-spread function is the edge); the centre of the end face a
-//     radius beneath the rim, across the axis;
+//     or at the top of the range is the shaft, the other is the tip; the rim midway between the
+//     last A-scan showing the shaft at half its amplitude and the first that does not; the centre
+//     of the end face a radius beneath the rim, across the axis; a plane 15° or more off the
+//     axis crosses the shaft;
 //  5. from ≥ 3 B-scans a cylinder of the known radius fitted to all their top points (the
 //     plane's offset from the axis becomes observable), the tip where the rims of the B-scans
 //     project onto its axis;
-//  6. the ILM and RPE in the A-scans clear of the tool within tissue_window of the tip, on
-//     laterally averaged profiles: the ILM at the first strong dark-to-bright step whose bright
-//     side stays bright (vitreous → retina), the RPE as the brightest thin layer below it with
-//     no dark layer beneath (the RPE over the choroid; the ellipsoid zone lies over the dark
-//     outer segments), each edge at the steepest rise of the linear intensity (a step blurred
-//     by a symmetric point-spread function rises fastest at the step); a line through the
-//     positions, evaluated at the tip.
+//  6. the ILM and RPE in groups of A-scans clear of the tool within tissue_window of the tip:
+//     the ILM at the first strong dark-to-bright step whose bright side stays bright (vitreous →
+//     retina), the RPE from the profiles aligned on their ILM and averaged — the brightest thin
+//     band with no dark layer beneath (the RPE over the choroid; the ellipsoid zone lies over the
+//     dark outer segments), refined per group — each edge halfway up its step in linear
+//     intensity; lines through the nearest groups (gross outliers out first), evaluated at the
+//     tip.
 
 namespace {
 
@@ -55,17 +57,18 @@ std::int64_t Samples(double length, double spacing, std::int64_t at_least) {
 // The value below which a fraction q of n values lie: the k-th smallest, k = ⌊q·(n − 1)⌋.
 float Quantile(float* begin, std::int64_t n, double q) {
   if (n <= 0) return 0.0f;
-  const auto k = std::clamp<std::int64_t>(static_cast<std::int64_t>(q * static_cast<double>(n - 1)),
-                                          0, n - 1);
+  const auto k =
+      std::clamp<std::int64_t>(static_cast<std::int64_t>(q * static_cast<double>(n - 1)), 0, n - 1);
   std::nth_element(begin, begin + k, begin + n);
   return begin[k];
 }
 
 // Quantile's value of the n integer values counted in `histogram` (one bin per value).
-float HistogramQuantile(const std::uint32_t* histogram, std::int64_t bins, std::int64_t n, double q) {
+float HistogramQuantile(const std::uint32_t* histogram, std::int64_t bins, std::int64_t n,
+                        double q) {
   if (n <= 0) return 0.0f;
-  const auto k = std::clamp<std::int64_t>(static_cast<std::int64_t>(q * static_cast<double>(n - 1)),
-                                          0, n - 1);
+  const auto k =
+      std::clamp<std::int64_t>(static_cast<std::int64_t>(q * static_cast<double>(n - 1)), 0, n - 1);
   std::int64_t seen = 0;
   for (std::int64_t v = 0; v < bins; ++v) {
     seen += histogram[v];
@@ -145,9 +148,9 @@ bool RobustLine(const double* u, const double* w, std::uint8_t* keep, double* sc
 // then the median intercept) finds the outliers — points farther from it than three times
 // `tolerance` or the residuals' robust spread — and RobustLine through the rest is the line
 // (Theil–Sen's own estimate scatters more over a handful of points). False with fewer than two.
-bool SmallRobustLine(const double* u, const double* w, std::uint8_t* keep, int n,
-                     double tolerance, double* a, double* b) {
-  std::array<double, kMaxPositions * (kMaxPositions - 1) / 2> slopes{};
+bool SmallRobustLine(const double* u, const double* w, std::uint8_t* keep, int n, double tolerance,
+                     double* a, double* b) {
+  std::array<double, kMaxPositions*(kMaxPositions - 1) / 2> slopes{};
   std::array<double, kMaxPositions> values{};
   n = std::min(n, kMaxPositions);
   int m = 0;
@@ -196,7 +199,8 @@ void SlidingMinimum(const float* v, int n, int window, float* scratch, float* ou
     return;
   }
   // scratch: prefix minima within each block; out (reused): suffix minima within each block.
-  for (int i = 0; i < n; ++i) scratch[i] = (i % window == 0) ? v[i] : std::min(scratch[i - 1], v[i]);
+  for (int i = 0; i < n; ++i)
+    scratch[i] = (i % window == 0) ? v[i] : std::min(scratch[i - 1], v[i]);
   for (int i = n - 1; i >= 0; --i) {
     out[i] = (i == n - 1 || (i + 1) % window == 0) ? v[i] : std::min(out[i + 1], v[i]);
   }
@@ -220,9 +224,9 @@ std::string_view ToString(BScanToolStatus status) {
 }
 
 struct BScanPerceiver::Workspace {
-  std::vector<std::uint8_t> gather;  // one A-scan, gathered when depth is not fastest (bytes)
-  std::vector<float> sample;         // the levels' subsample
-  std::vector<float> maxima;         // A-scans' maxima
+  std::vector<std::uint8_t> gather;      // one A-scan, gathered when depth is not fastest (bytes)
+  std::vector<float> sample;             // the levels' subsample
+  std::vector<float> maxima;             // A-scans' maxima
   std::vector<std::uint32_t> histogram;  // of integer levels
   std::vector<internal::SurfaceSample> surface;  // per (B-scan, A-scan)
   // The tool's run in each B-scan: [begin, end] A-scans, or begin > end.
@@ -231,8 +235,8 @@ struct BScanPerceiver::Workspace {
   std::vector<std::uint8_t> keep;
   std::vector<Eigen::Vector3d> points;
   std::vector<double> rim_s;
-  // Tissue profiles: mean dB, mean linear intensity, prefix sums, stretch minima.
-  std::vector<float> db, linear, prefix, stretch, minima, block;
+  // Tissue profiles: mean dB, prefix sums, stretch means and their minima, their scratch.
+  std::vector<float> db, prefix, stretch, minima, block;
   // Each position's profiles (kMaxPositions × (rows + 1)) and the ILM-aligned means.
   std::vector<float> position_db, position_linear, aligned_db, aligned_linear;
   std::array<std::int64_t, kMaxPositions> position_ilm_row{};
@@ -310,8 +314,8 @@ BScanPerceiver::BScanPerceiver(const BScanPerceptionOptions& options)
   w.keep.resize(static_cast<std::size_t>(options.max_columns));
   w.points.reserve(ascans);
   w.rim_s.reserve(static_cast<std::size_t>(options.max_bscans));
-  for (auto* v : {&w.db, &w.linear, &w.prefix, &w.stretch, &w.minima, &w.block, &w.aligned_db,
-                  &w.aligned_linear}) {
+  for (auto* v :
+       {&w.db, &w.prefix, &w.stretch, &w.minima, &w.block, &w.aligned_db, &w.aligned_linear}) {
     v->resize(rows + 1);
   }
   w.position_db.resize(static_cast<std::size_t>(kMaxPositions) * (rows + 1));
@@ -375,7 +379,8 @@ double AmplitudeDb(const Context& x, std::int64_t b, std::int64_t c, const RunFi
   const internal::BScanLayout& l = x.layout;
   const internal::SurfaceSample& s = surface[static_cast<std::size_t>(b * l.columns + c)];
   if (c >= fit.begin && c <= fit.end && std::isfinite(s.k)) return s.amplitude * x.db_per_unit;
-  const double row = (fit.a + fit.slope * static_cast<double>(c) * l.column_spacing) / l.row_spacing;
+  const double row =
+      (fit.a + fit.slope * static_cast<double>(c) * l.column_spacing) / l.row_spacing;
   const auto centre = static_cast<std::int64_t>(std::lround(row));
   const std::int64_t lo = std::max<std::int64_t>(0, centre - reach);
   const std::int64_t hi = std::min<std::int64_t>(l.rows - 1, centre + reach);
@@ -392,10 +397,9 @@ namespace {
 
 // Fits the top of the tool's run in B-scan b: a robust line through its points, leaving out
 // `tip_margin` A-scans at the tip's end (`tip_side`: +1 the run's end, −1 its begin, 0 none).
-RunFit FitRun(const Context& x, const std::vector<internal::SurfaceSample>& surface,
-              std::int64_t b, std::int64_t begin, std::int64_t end, int tip_side,
-              std::int64_t tip_margin, double* u, double* w, std::uint8_t* keep,
-              double* scratch) {
+RunFit FitRun(const Context& x, const std::vector<internal::SurfaceSample>& surface, std::int64_t b,
+              std::int64_t begin, std::int64_t end, int tip_side, std::int64_t tip_margin,
+              double* u, double* w, std::uint8_t* keep, double* scratch) {
   const internal::BScanLayout& l = x.layout;
   RunFit fit;
   fit.begin = begin;
@@ -517,7 +521,7 @@ RimPoint Rim(const Context& x, const RunFit& fit, double rim_column, int tip_sid
   const double u = rim_column * dx, w = fit.a + fit.slope * u;
   const double norm = std::sqrt(1.0 + fit.slope * fit.slope);
   const double du = tip_side / norm, dw = tip_side * fit.slope / norm;  // toward the tip
-  const double nu = -fit.slope / norm, nw = 1.0 / norm;                  // across, deeper
+  const double nu = -fit.slope / norm, nw = 1.0 / norm;                 // across, deeper
   const double r = x.options->tool.shaft_radius;
   RimPoint p;
   p.p_M_rim = PlaneToM(x, u, w, b);
@@ -653,9 +657,9 @@ void BScanPerceiver::Run(const Context& x) {
   const double lit = levels.lit;
   for (std::int64_t b = 0; b < nb; ++b) {
     for (std::int64_t c = 0; c < nc; ++c) {
-      ws.surface[static_cast<std::size_t>(b * nc + c)] = internal::FindSurface(
-          AScan<T>(x, b, c, gather), nd, levels, gap, length, max_extent, o.tool.max_lit_fraction,
-          half_window);
+      ws.surface[static_cast<std::size_t>(b * nc + c)] =
+          internal::FindSurface(AScan<T>(x, b, c, gather), nd, levels, gap, length, max_extent,
+                                o.tool.max_lit_fraction, half_window);
     }
   }
   const auto tool_like = [&](std::int64_t b, std::int64_t c) {
@@ -685,7 +689,8 @@ void BScanPerceiver::Run(const Context& x) {
         if (std::abs(kj - kl) > max_step * static_cast<double>(j - last)) break;
         last = j;
         ++count;
-        seed = seed || ws.surface[static_cast<std::size_t>(b * nc + j)].amplitude >= levels.threshold;
+        seed =
+            seed || ws.surface[static_cast<std::size_t>(b * nc + j)].amplitude >= levels.threshold;
       }
       if (seed && count > best) {
         best = count;
@@ -740,8 +745,7 @@ void BScanPerceiver::Run(const Context& x) {
           lit_share(edge, side, tip_margin + 1, tip_margin + beside, from, false);
       // Inside: the run's A-scans behind its rim's blur (side·j with j < 0 looks back in), or
       // the whole run where it is no wider than that blur.
-      double inside =
-          lit_share(edge, side, -(tip_margin + beside), -(tip_margin + 1), from, true);
+      double inside = lit_share(edge, side, -(tip_margin + beside), -(tip_margin + 1), from, true);
       if (inside < 0.0) inside = lit_share(edge, side, -(end - begin), 0, from, true);
       if (outside < 0.0 || inside < 0.0) continue;
       judged = true;
@@ -806,8 +810,7 @@ void BScanPerceiver::Run(const Context& x) {
     return f;
   };
   fit = refit(main);
-  const double rim_column =
-      RimColumn<T>(x, main, fit, tip_side, tip_margin, ws.surface, gather);
+  const double rim_column = RimColumn<T>(x, main, fit, tip_side, tip_margin, ws.surface, gather);
   const RimPoint rim = Rim(x, fit, rim_column, tip_side, static_cast<double>(main));
   r.p_M_tip = rim.p_M_centre;
   r.z_M_tool = rim.z_M;
@@ -852,13 +855,13 @@ void BScanPerceiver::Run(const Context& x) {
           }
           const RunFit f = refit(b);
           if (!f.ok || (tip_side > 0 ? f.end_at_boundary : f.begin_at_boundary)) continue;
-          const double column =
-              RimColumn<T>(x, b, f, tip_side, tip_margin, ws.surface, gather);
+          const double column = RimColumn<T>(x, b, f, tip_side, tip_margin, ws.surface, gather);
           const RimPoint p = Rim(x, f, column, tip_side, static_cast<double>(b));
           ws.rim_s.push_back((p.p_M_rim - cylinder.p_M_axis).dot(z));
         }
         if (!ws.rim_s.empty()) {
-          std::nth_element(ws.rim_s.begin(), ws.rim_s.begin() + static_cast<std::ptrdiff_t>(ws.rim_s.size() / 2),
+          std::nth_element(ws.rim_s.begin(),
+                           ws.rim_s.begin() + static_cast<std::ptrdiff_t>(ws.rim_s.size() / 2),
                            ws.rim_s.end());
           const double s = ws.rim_s[ws.rim_s.size() / 2];
           // The main B-scan cuts the shaft, so its centerline lies within a radius of that
@@ -1061,8 +1064,8 @@ void BScanPerceiver::Run(const Context& x) {
             t_rpe = t;
           }
         }
-        const double ilm_edge = HalfRise(alin, length_rows, t0 - near - dark, t0 - near,
-                                         t0 + near, t0 + 2 * near, t0 - near, t0 + near);
+        const double ilm_edge = HalfRise(alin, length_rows, t0 - near - dark, t0 - near, t0 + near,
+                                         t0 + 2 * near, t0 - near, t0 + near);
         // The band's bright level: its own samples (it is thin); the dark: the outer segments
         // above it.
         const std::int64_t reach = Samples(10e-6, dd, 2);
@@ -1084,9 +1087,9 @@ void BScanPerceiver::Run(const Context& x) {
       if (z >= 0 && std::isfinite(thickness)) {
         const float* plin = ws.position_linear.data() + j * stride;
         const auto guess = static_cast<std::int64_t>(std::llround(ws.ilm[j] / dd + thickness));
-        const double own = HalfRise(plin, nd, guess - 2 * reach - Samples(15e-6, dd, 2),
-                                    guess - 2 * reach, guess + band, guess + 3 * band + 1,
-                                    guess - reach, guess + reach);
+        const double own =
+            HalfRise(plin, nd, guess - 2 * reach - Samples(15e-6, dd, 2), guess - 2 * reach,
+                     guess + band, guess + 3 * band + 1, guess - reach, guess + reach);
         ws.rpe[j] = (std::isfinite(own) ? own : ws.ilm[j] / dd + thickness) * dd;
       }
       ws.keep_rpe[j] = std::isfinite(ws.rpe[j]) ? 1 : 0;
@@ -1107,14 +1110,14 @@ void BScanPerceiver::Run(const Context& x) {
   double a = 0.0, slope = 0.0;
   int found = 0;
   for (int i = 0; i < positions; ++i) found += ws.keep_ilm[static_cast<std::size_t>(i)];
-  if (found >= 2 && SmallRobustLine(ws.pos_u.data(), ws.ilm.data(), ws.keep_ilm.data(),
-                                    positions, tolerance, &a, &slope)) {
+  if (found >= 2 && SmallRobustLine(ws.pos_u.data(), ws.ilm.data(), ws.keep_ilm.data(), positions,
+                                    tolerance, &a, &slope)) {
     r.ilm_depth = a;
   }
   found = 0;
   for (int i = 0; i < positions; ++i) found += ws.keep_rpe[static_cast<std::size_t>(i)];
-  if (found >= 2 && SmallRobustLine(ws.pos_u.data(), ws.rpe.data(), ws.keep_rpe.data(),
-                                    positions, tolerance, &a, &slope)) {
+  if (found >= 2 && SmallRobustLine(ws.pos_u.data(), ws.rpe.data(), ws.keep_rpe.data(), positions,
+                                    tolerance, &a, &slope)) {
     r.rpe_depth = a;
   }
   r.tip_to_ilm = r.ilm_depth - r.tip_depth;
@@ -1141,9 +1144,8 @@ const BScanPerception& BScanPerceiver::Perceive(const Volume& bscans) {
         std::to_string(options_.max_columns) + " × " + std::to_string(options_.max_bscans));
   }
   if (l.rows < 16 || l.columns < 4) {
-    throw std::invalid_argument("Perceive: B-scans of " + std::to_string(l.rows) +
-                                " samples × " + std::to_string(l.columns) +
-                                " A-scans, expected at least 16 × 4");
+    throw std::invalid_argument("Perceive: B-scans of " + std::to_string(l.rows) + " samples × " +
+                                std::to_string(l.columns) + " A-scans, expected at least 16 × 4");
   }
   result_ = BScanPerception{};
   switch (bscans.type()) {

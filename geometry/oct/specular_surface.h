@@ -64,9 +64,9 @@ template <typename T>
   const double height = levels.bright - levels.background;
   levels.threshold = levels.background + threshold_fraction * height;
   levels.low = levels.background + low_fraction * height;
-  levels.lit = levels.background + std::max(0.2 * (levels.threshold - levels.background),
-                                            std::min(noise_spread, 0.5 * (levels.threshold -
-                                                                          levels.background)));
+  levels.lit = levels.background +
+               std::max(0.2 * (levels.threshold - levels.background),
+                        std::min(noise_spread, 0.5 * (levels.threshold - levels.background)));
   levels.faint = levels.background + 0.5 * (levels.threshold - levels.background);
   levels.fit_floor = levels.background + 0.25 * height;
   if constexpr (std::is_integral_v<T>) {
@@ -77,8 +77,8 @@ template <typename T>
 
 // The specular surface found in one A-scan.
 struct SurfaceSample {
-  double k = std::numeric_limits<double>::quiet_NaN();            // sub-sample depth index
-  double amplitude = std::numeric_limits<double>::quiet_NaN();    // fitted peak value [voxel units]
+  double k = std::numeric_limits<double>::quiet_NaN();          // sub-sample depth index
+  double amplitude = std::numeric_limits<double>::quiet_NaN();  // fitted peak value [voxel units]
   bool total_shadow = false;  // nothing bright beneath, down to the bottom of the depth range
 };
 
@@ -147,8 +147,8 @@ SurfaceSample FitPeak(const T* a, std::int64_t nd, std::int64_t peak, const Spec
 // (the corneal endothelium over the anterior chamber) has the iris or lens beneath.
 template <typename T>
 SurfaceSample FindSurface(const T* a, std::int64_t nd, const SpecularLevels& levels,
-                          std::int64_t gap, std::int64_t length, std::int64_t max_extent, double max_lit_fraction,
-                          std::int64_t half_window) {
+                          std::int64_t gap, std::int64_t length, std::int64_t max_extent,
+                          double max_lit_fraction, std::int64_t half_window) {
   // The levels as thresholds in T's own arithmetic (int for integer voxels), each test
   // `value >= threshold`: exact, and cheap in the loops below.
   using P = std::conditional_t<std::is_integral_v<T>, int, double>;

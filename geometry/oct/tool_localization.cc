@@ -102,7 +102,8 @@ double Quantile(std::vector<double>* values, double q) {
 }
 
 template <typename T>
-SpecularLevels MeasureLevels(const Volume& volume, const Grid& g, const ToolLocalizationOptions& options) {
+SpecularLevels MeasureLevels(const Volume& volume, const Grid& g,
+                             const ToolLocalizationOptions& options) {
   // The statistics of 32 rows or more, spread over the grid: about a million voxels for the
   // background (whole A-scans), all their A-scans' maxima for the bright level.
   const std::int64_t row_step = std::max<std::int64_t>(1, g.nb / 32);
@@ -158,7 +159,7 @@ SurfaceMap MapSurfaces(const Volume& volume, const Grid& g, const SpecularLevels
     for (std::int64_t ia = 0; ia < g.na; ++ia) {
       map.samples[static_cast<std::size_t>(ia + g.na * ib)] =
           internal::FindSurface(base + ia * column_stride, g.nd, levels, gap, length, max_extent,
-                      options.max_lit_fraction, half_window);
+                                options.max_lit_fraction, half_window);
     }
   });
   return map;
@@ -657,8 +658,9 @@ struct TipBracket {
 
 template <typename T>
 TipBracket BracketTip(const Volume& volume, const Grid& g, const SurfaceMap& map,
-                      const SpecularLevels& levels, const Cylinder& cyl, double s_end, double window,
-                      double half_amplitude, const ToolLocalizationOptions& options) {
+                      const SpecularLevels& levels, const Cylinder& cyl, double s_end,
+                      double window, double half_amplitude,
+                      const ToolLocalizationOptions& options) {
   TipBracket out;
   if (!(cyl.a.z() > 0.0)) return out;  // the end faces the beam: the chord rule does not hold
   const double r = options.shaft_radius;
@@ -668,7 +670,8 @@ TipBracket BracketTip(const Volume& volume, const Grid& g, const SurfaceMap& map
   constexpr double kTopArc = 0.6;  // [rad]: cos³ of it, the return's fall, is −4.9 dB
   const std::int64_t shadow_samples =
       std::max<std::int64_t>(1, std::llround(options.shadow_length / g.dd));
-  const std::int64_t gap_samples = std::max<std::int64_t>(1, std::llround(options.shadow_gap / g.dd));
+  const std::int64_t gap_samples =
+      std::max<std::int64_t>(1, std::llround(options.shadow_gap / g.dd));
   const T* data = volume.voxels<T>().data();
   std::vector<std::pair<double, bool>> samples;  // (s, hit)
   for (std::int64_t ib = 0; ib < g.nb; ++ib) {
@@ -727,10 +730,9 @@ TipBracket BracketTip(const Volume& volume, const Grid& g, const SurfaceMap& map
             return static_cast<double>(n) / static_cast<double>(end - begin);
           };
           const auto surface = static_cast<std::int64_t>(std::floor(found.k));
-          tissue_above =
-              lit_share(first, first + shadow_samples) > options.max_lit_fraction ||
-              lit_share(surface - gap_samples - shadow_samples, surface - gap_samples) >
-                  options.max_lit_fraction;
+          tissue_above = lit_share(first, first + shadow_samples) > options.max_lit_fraction ||
+                         lit_share(surface - gap_samples - shadow_samples, surface - gap_samples) >
+                             options.max_lit_fraction;
         }
         if (lit < 3 && !tissue_above) continue;
       }
@@ -973,8 +975,9 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
   const int toward_depth = shaft.cyl.a.z() >= 0.0 ? +1 : -1;
   if (std::abs(shaft.cyl.a.z()) >= std::sin(kDescendingAngle) && orientation == -toward_depth) {
     out.status = ToolLocalizationStatus::kTipNotVisible;
-    out.message = "the tool cloud reaches the volume boundary at its deeper end: the tip lies "
-                  "beyond the volume";
+    out.message =
+        "the tool cloud reaches the volume boundary at its deeper end: the tip lies "
+        "beyond the volume";
     out.z_M_tool = toward_depth * shaft.cyl.a;
     out.p_M_axis = shaft.cyl.c;
     out.point_count = shaft.count;
