@@ -1,6 +1,7 @@
 #include "geometry/oct/segmentation.h"
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cctype>
 #include <cmath>
@@ -31,9 +32,12 @@ constexpr float kMinSignal = 5.0f;
 // Which way intensity steps at a surface, going down the A-scan.
 enum class Polarity { kDarkToBright, kBrightToDark };
 
-// What the signal well past the bright side must look like: the lens' cortex keeps a moderate
-// signal for millimetres (required), the pigmented iris extinguishes it (penalized).
-enum class BodyRule { kNone, kRequire, kPenalize };
+// What the signal well past the bright side must look like: the cornea's stroma keeps a moderate
+// signal (required), the pigmented iris extinguishes it (penalized), and the lens' cortex shines
+// on beneath the capsule wherever the scan is sensitive enough to show it (required where most
+// of the B-scan's columns of the surface show it: a tool's surface or the iris over their
+// shadows have nothing beneath, while on a faint scan the capsule alone is all there is).
+enum class BodyRule { kNone, kRequire, kPenalize, kRequireWhereSeen };
 
 // What a column's score measures: a step of intensity (an edge), or the brightness of a thin
 // band (to find the brightest layer first and then its edge).
@@ -55,6 +59,10 @@ struct Recipe {
   double band_min = 0.0, band_max = 0.0;  // band below the reference [m]
   bool interpolate_reference = true;      // bridge the reference's gaps (else: no band there)
   int exclusive_with = -1;  // a surface that cannot share a column with this one (iris ⟂ lens)
+  bool yields = false;      // where both are found the other stays (else the stronger edge)
+  // A layer across the pupil (the lens' capsule) does not end in open fluid: a run of its
+  // columns with both ends there is removed (a tool's surface over the aqueous).
+  bool spans = false;
   double max_slope = 1.0;   // image depth per lateral distance (relative to the reference's when
                             // flattened)
   bool flatten = false;     // search in rows relative to the reference (layers run parallel)
@@ -158,20 +166,24 @@ std::vector<Recipe> Recipes(EyeKind kind) {
                .flatten = true,
                .min_score = 8.0,
                .min_level = 15.0});
-  // 4 lens_anterior: aqueous over the capsule, then the cortex' persistent (if faint) signal: the
-  // bright side is the capsule, and the body rule asks for the cortex beneath.
+  // 4 lens_anterior: aqueous over the capsule (its bright side is the capsule alone), the cortex
+  // beneath where the B-scan shows it. Where the iris claims the same A-scan the iris stays. The
+  // lens is seen through the pupil, where the chamber is over a millimetre deep (≈ 2.1 mm at its
+  // centre, ≈ 1.5 mm at a dilated pupil's margin): it is searched from 0.5 mm below the cornea's
+  // back (the iris' root at the chamber's angle, just below it, is no capsule).
   r.push_back({.label = "lens_anterior",
                .dark = 40 * kUm,
                .near = 20 * kUm,
                .far = 20 * kUm,
-               .body = BodyRule::kRequire,
+               .body = BodyRule::kRequireWhereSeen,
                .body_begin = 400 * kUm,
                .body_end = 900 * kUm,
-               .body_weight = 2.0,
                .reference = 1,
-               .band_min = 100 * kUm,
+               .band_min = 500 * kUm,
                .band_max = 6 * kMm,
                .exclusive_with = 2,
+               .yields = true,
+               .spans = true,
                .max_slope = 2.5,
                .min_score = 8.0});
   // 5 lens_posterior: the posterior capsule over the vitreous, deep in the lens where the
@@ -275,6 +287,8 @@ class BScanSegmenter {
     fit_halfwidth_ = std::max(1, static_cast<int>(std::ceil(2.0 * sigma / std::sqrt(2.0) / dd)));
     search_halfwidth_ = std::max(1, static_cast<int>(std::ceil(8 * kUm / dd)));
     refine_halfwidth_ = std::max(1, lateral_halfwidth_);
+    reach_columns_[0] = std::max(1, static_cast<int>(std::lround(75 * kUm / dx)));
+    reach_columns_[1] = std::max(reach_columns_[0], static_cast<int>(std::lround(125 * kUm / dx)));
     inverse_.resize(static_cast<std::size_t>(rows_) + 1);
     inverse_[0] = 0.0f;
     for (int k = 1; k <= rows_; ++k) inverse_[k] = 1.0f / static_cast<float>(k);
@@ -380,7 +394,7 @@ class BScanSegmenter {
       }
       float bright = minima_[i], body = 0.0f;
       const float dark = down ? mean(z - w.dark, z) : mean(z, z + w.dark);
-      if (r.body != BodyRule::kNone) {
+      if (r.body == BodyRule::kRequire || r.body == BodyRule::kPenalize) {
         body =
             down ? mean(z + w.body_begin, z + w.body_end) : mean(z - w.body_end, z - w.body_begin);
       }
@@ -655,7 +669,6 @@ class BScanSegmenter {
   void Accept(const Eigen::MatrixXf& db, int s, const std::vector<int>& path, int max_jump,
               const Eigen::MatrixXf& prefix, std::vector<std::vector<float>>* rows) {
     const Recipe& r = recipes_[s];
-    const RowWindows& w = windows_[s];
     std::vector<float>& out = (*rows)[s];
     std::vector<float>& strength = strength_[s];
     for (int x = 0; x < columns_; ++x) {
@@ -687,21 +700,78 @@ class BScanSegmenter {
     if (r.exclusive_with >= 0) {
       std::vector<float>& other = (*rows)[r.exclusive_with];
       const std::vector<float>& other_strength = strength_[r.exclusive_with];
-      BoxPrefixSums(w.box_halfwidth);
       for (int x = 0; x < columns_; ++x) {
         if (std::isnan(out[x]) || std::isnan(other[x])) continue;
-        // What lies beneath tells them apart (the lens' cortex shines on, the iris' shadow does
-        // not); without a body rule the stronger edge stays.
-        bool keep = strength[x] > other_strength[x];
-        if (r.body == BodyRule::kRequire) {
-          const int z = path[x];
-          keep = Mean(box_prefix_, x, z + w.body_begin, z + w.body_end) >= kMinSignal;
-        }
+        const bool keep = r.yields ? false : strength[x] > other_strength[x];
         if (keep) {
           other[x] = kNaN;
         } else {
           out[x] = kNaN;
         }
+      }
+    }
+    // After the iris has taken its columns: among the capsule's own, the cortex decides.
+    if (r.body == BodyRule::kRequireWhereSeen) RequireBodyWhereSeen(s, path, &out);
+    if (r.spans) RemoveFloatingRuns(s, &out);
+  }
+
+  // Whether the A-scans beside column `end` (toward `step`) show open fluid where surface s would
+  // go on at `row`: 75–125 µm away (at least one A-scan; nearer, a tool's bright return spreads
+  // through the lateral point-spread function), none shows signal at that depth nor anything
+  // bright above it below the reference's band (an occluder: the iris, a tool, under which the
+  // layer goes on unseen) — signal being kMinSignal above the fluid over the end (its haze
+  // included).
+  [[nodiscard]] bool OpenFluidBeside(int s, int end, int step, float row) const {
+    const RowWindows& w = windows_[s];
+    const int z = static_cast<int>(std::lround(row));
+    const float signal = Mean(raw_prefix_, end, z - w.dark, z) + kMinSignal;
+    for (int n = reach_columns_[0]; n <= reach_columns_[1]; ++n) {
+      const int c = end + step * n;
+      if (c < 0 || c >= columns_) return false;  // the layer leaves the field
+      if (Mean(raw_prefix_, c, z - w.near, z + w.near) >= signal) return false;
+      const int top = has_anchor_[c] ? anchor_[c] + w.band_min : 0;
+      for (int k = top; k + w.near <= z - w.dark; ++k) {
+        if (Mean(raw_prefix_, c, k, k + w.near) >= signal) return false;
+      }
+    }
+    return true;
+  }
+
+  // Where most of surface s's columns show signal well beneath it (the lens' cortex), those that
+  // show none are something else (a tool's surface, the iris over their shadows): removed. Each
+  // column by its own signal (a lateral average would carry the cortex into the iris' shadow
+  // at the pupil's margin).
+  void RequireBodyWhereSeen(int s, const std::vector<int>& path, std::vector<float>* out) {
+    const RowWindows& w = windows_[s];
+    body_seen_.assign(static_cast<std::size_t>(columns_), false);
+    int found = 0, seen = 0;
+    for (int x = 0; x < columns_; ++x) {
+      if (std::isnan((*out)[x])) continue;
+      const int z = path[x];
+      body_seen_[x] = Mean(raw_prefix_, x, z + w.body_begin, z + w.body_end) >= kMinSignal;
+      ++found;
+      seen += body_seen_[x];
+    }
+    if (2 * seen < found) return;
+    for (int x = 0; x < columns_; ++x) {
+      if (!body_seen_[x]) (*out)[x] = kNaN;
+    }
+  }
+
+  // Removes the runs of surface s's columns that end in open fluid at both ends.
+  void RemoveFloatingRuns(int s, std::vector<float>* out) {
+    std::vector<float>& rows = *out;
+    int x = 0;
+    while (x < columns_) {
+      if (std::isnan(rows[x])) {
+        ++x;
+        continue;
+      }
+      const int a = x;
+      while (x < columns_ && !std::isnan(rows[x])) ++x;
+      const int b = x - 1;
+      if (OpenFluidBeside(s, a, -1, rows[a]) && OpenFluidBeside(s, b, +1, rows[b])) {
+        std::fill(rows.begin() + a, rows.begin() + b + 1, kNaN);
       }
     }
   }
@@ -767,12 +837,13 @@ class BScanSegmenter {
   int factor_ = 1;
   int box_halfwidth_ = -1;  // of box_prefix_ as computed
   int fit_halfwidth_ = 1, search_halfwidth_ = 1, refine_halfwidth_ = 1;
+  std::array<int, 2> reach_columns_ = {1, 1};  // nearest and farthest A-scans OpenFluidBeside sees
   double jump_penalty_ = 0.0;
   Eigen::MatrixXf raw_prefix_, box_prefix_, steered_prefix_, score_, coarse_db_;
   Eigen::VectorXf column_;
   std::vector<float> stretch_, minima_, ref_, inverse_;
   std::vector<int> queue_, anchor_;
-  std::vector<bool> has_anchor_;
+  std::vector<bool> has_anchor_, body_seen_;
   std::vector<std::vector<float>> strength_, guides_;
   std::vector<float> profile_;
   std::vector<int> counts_;

@@ -27,8 +27,8 @@ struct SegmentationOptions {
   EyeKind kind = EyeKind::kPosterior;
   /// dB spanned by the full range of integer voxels (0…255 or 0…65535): log-compressed
   /// intensities are turned back into linear ones to place edges to a fraction of a sample.
-  /// Float voxels are taken to be in dB already, black from their 10th percentile up, and
-  /// clipped at this range above it.
+  /// Float voxels are taken to be in dB already, black at the noise's median (estimated from
+  /// their 10th and 25th percentiles, which lie in the noise), and clipped at this range above.
   double display_range_db = 48.0;
   /// Axial resolution of the scanner (FWHM) [m]: sets the sub-sample edge fit's window.
   double axial_resolution = 9.2e-6;
@@ -58,10 +58,13 @@ struct SegmentationOptions {
 /// dark-to-bright step just above that layer's centre).
 /// Anterior: cornea_anterior (air → epithelium, stroma beneath); cornea_posterior (endothelium
 /// → aqueous); iris_anterior (aqueous → iris, whose signal dies out within its thickness);
-/// lens_anterior (aqueous → capsule with the cortex' persistent signal beneath; a column holds
-/// the iris or the lens, never both); iris_posterior (only where a clear step is seen, which the
-/// iris' own shadow usually prevents); lens_posterior (capsule → vitreous, ≥ 3 mm below the
-/// anterior capsule, where the lens is seen).
+/// lens_anterior (aqueous → capsule, from 0.5 mm below the cornea's back: the pupil's chamber is
+/// deeper; where the iris claims a column the iris stays; where most of a B-scan's capsule shows
+/// the cortex' signal beneath, columns without it are a tool's surface or the iris and are
+/// dropped; a run of columns whose both ends lie in open fluid is no capsule); iris_posterior
+/// (only where a clear step is seen, which the iris' own shadow usually prevents);
+/// lens_posterior (capsule → vitreous, ≥ 3 mm below the anterior capsule, where the lens is
+/// seen).
 /// @returns one LabelledSurface per label, in SurfaceLabels order.
 /// @throws std::invalid_argument for an empty volume, fewer than 8 samples along the depth
 ///         axis, or options out of range (display range, resolution ≤ 0; lateral smoothing

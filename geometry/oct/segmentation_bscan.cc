@@ -97,6 +97,12 @@ double VoxelQuantile(const Volume& volume, double fraction) {
   return sample[k];
 }
 
+// Speckle noise' intensity is exponentially distributed: in dB its median lies
+// 10·log10(ln 2 / −ln 0.9) = 8.18 dB above its 10th percentile, and its 25th percentile
+// 10·log10(ln 0.75 / ln 0.9) = 4.36 dB above it.
+constexpr double kNoiseMedianOver10thDb = 8.1815;
+constexpr double kNoise25thOver10thDb = 4.3624;
+
 IntensityMap DecibelMap(const Volume& volume, double range_db) {
   IntensityMap map;
   switch (volume.type()) {
@@ -106,11 +112,19 @@ IntensityMap DecibelMap(const Volume& volume, double range_db) {
     case VoxelType::kUInt16:
       map.scale = static_cast<float>(range_db / 65535.0);
       break;
-    case VoxelType::kFloat32:
+    case VoxelType::kFloat32: {
       map.scale = 1.0f;
-      map.offset = static_cast<float>(VoxelQuantile(volume, 0.1));
       map.ceiling = static_cast<float>(range_db);
+      // Black at the noise's median, as an integer display whose black level is the noise: the
+      // 10th and 25th percentiles lie in the noise (most of a scan is fluid, air or shadow).
+      // Where the voxels show the noise whole, their spread is the noise's own (4.36 dB) and
+      // black moves 8.18 dB above the 10th percentile; where they clip it (a black level of
+      // their own) the two coincide and black stays at the clip.
+      const double q10 = VoxelQuantile(volume, 0.1), q25 = VoxelQuantile(volume, 0.25);
+      const double shown = std::clamp((q25 - q10) / kNoise25thOver10thDb, 0.0, 1.0);
+      map.offset = static_cast<float>(q10 + shown * kNoiseMedianOver10thDb);
       break;
+    }
   }
   return map;
 }

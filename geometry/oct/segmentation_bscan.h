@@ -39,7 +39,8 @@ void ReadBScan(const Volume& volume, const BScanLayout& layout, std::int64_t ind
 [[nodiscard]] double VoxelQuantile(const Volume& volume, double fraction);
 
 /// Voxels → display dB above the black level: integer voxels span [0, range_db] over their
-/// type's range; float voxels are dB, taken from their 10th percentile up.
+/// type's range; float voxels are dB, black at the noise's median (from their 10th and 25th
+/// percentiles: speckle noise' own spread).
 [[nodiscard]] IntensityMap DecibelMap(const Volume& volume, double range_db);
 
 /// A NaN-filled HeightMap over the volume's lateral grid (origin: the volume's origin).

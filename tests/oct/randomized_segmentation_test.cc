@@ -243,9 +243,11 @@ TEST(RandomizedSegmentationSweep, AnteriorAcceptanceSet) {
 // each figure as measured at the commit that set it, with 2 points of found fraction and a
 // quarter of an axial sample of error to spare, so that a regression fails here). The
 // acceptance bars are the acceptance sets', which the segmentation does not meet yet (see the
-// README's "Perception on randomized scans"); the iris and the posterior capsule are not found
-// today (0.9 % and 0 % of the A-scans that show them), so only their error where found and that
-// they are not invented are asserted.
+// README's "Perception on randomized scans"). The posterior capsule is seen in one scan of the
+// subset and not found there, so only its error where found and that it is not invented are
+// asserted; the corneal back's bar was lowered from 88 % when dB voxels' black level moved to
+// the noise's median (two faint float scans, seeds 3 and 20, lose its edge as integer displays
+// of their sensitivity did before).
 TEST(RandomizedSegmentation, PosteriorSeededSubset) {
   Sweep(EyeKind::kPosterior, 20, 1, {.max_voxels = 4'000'000},
         {{"ilm", {0.67, 0.78, 1.0}}, {"rpe", {0.94, 0.80, 1.0}}});
@@ -254,10 +256,10 @@ TEST(RandomizedSegmentation, PosteriorSeededSubset) {
 TEST(RandomizedSegmentation, AnteriorSeededSubset) {
   Sweep(EyeKind::kAnterior, 20, 1, {.max_voxels = 4'000'000},
         {{"cornea_anterior", {0.65, 0.96, 1.0}},
-         {"cornea_posterior", {1.45, 0.88, 1.0}},
-         {"iris_anterior", {kMaxMae, 0.0, 1.0}},
+         {"cornea_posterior", {1.51, 0.81, 1.0}},
+         {"iris_anterior", {0.78, 0.35, 1.0}},
          {"iris_posterior", {kMaxMae, 0.0, 1.0}},
-         {"lens_anterior", {0.75, 0.42, 1.0}},
+         {"lens_anterior", {0.77, 0.88, 1.0}},
          {"lens_posterior", {kMaxMae, 0.0, 1.0}}});
 }
 
