@@ -440,6 +440,7 @@ SubretinalCriteria EvaluateSubretinalInjection(const SubretinalInjectionSpec& sp
   SubretinalCriteria c;
   c.p_M_tip = p_M_tip;
   c.z_M_tool = axis_M.normalized();
+  c.face_radius = radius;
   const Eigen::Vector3d off = p_M_tip - geometry.p_M_final;
   c.lateral_error = (off - off.dot(geometry.axis_M) * geometry.axis_M).norm();
   c.end_face_rpe =

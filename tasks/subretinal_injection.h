@@ -114,6 +114,7 @@ struct SurfaceClearance {
 struct SubretinalCriteria {
   Eigen::Vector3d p_M_tip = Eigen::Vector3d::Zero();    ///< the final tip's centre
   Eigen::Vector3d z_M_tool = Eigen::Vector3d::UnitZ();  ///< the tool axis there, unit
+  double face_radius = 0.0;                             ///< the end face's radius [m]
   bool from_ilm = false;          ///< the depth asked is below_ilm (else above_rpe)
   double depth_asked = 0.0;       ///< [m]
   double depth_measured = 0.0;    ///< the end face's clearance to the RPE (or the ILM) [m]

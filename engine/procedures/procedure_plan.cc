@@ -1233,6 +1233,48 @@ nlohmann::ordered_json ProcedureReport(const ProcedurePlan& plan,
   return j;
 }
 
+namespace {
+
+// The final tip's close-up: the section through the tool axis and the beam (the plane in which
+// the end face's tilt shows), the scan's labels, the shaft's outline ending in its end face (the
+// disc seen edge-on), and the end face's least distance to the surface the depth was asked from
+// (the RPE, or the ILM) as a line between the two nearest points, with its length in the title.
+void WriteTipPicture(const AnatomyModel& model, const SubretinalCriteria& c,
+                     const std::filesystem::path& file) {
+  const Eigen::Vector3d z = Eigen::Vector3d::UnitZ();
+  Eigen::Vector3d across = c.z_M_tool - c.z_M_tool.dot(z) * z;  // the axis' lateral part
+  if (across.norm() < 1e-6) across = Eigen::Vector3d::UnitX();
+  const Eigen::Vector3d u = across.normalized();
+  const double r = c.face_radius;
+  const double width = std::max(0.25e-3, 10.0 * r);
+  const double height = 0.75 * width;
+  // In the plane, the end face's edge-on segment: the tip ± r along the in-plane normal.
+  const Eigen::Vector3d n = (z - z.dot(c.z_M_tool) * c.z_M_tool).normalized();
+  const Eigen::Vector3d back = -c.z_M_tool * width;  // far enough to leave the picture
+  SectionDrawing drawing;
+  drawing.lines_M.push_back(
+      {c.p_M_tip + r * n + back, c.p_M_tip + r * n, c.p_M_tip - r * n, c.p_M_tip - r * n + back});
+  // The surface the depth was asked from.
+  const SurfaceClearance& f = c.from_ilm ? c.end_face_ilm : c.end_face_rpe;
+  const char* surface = c.from_ilm ? "ILM" : "RPE";
+  std::string clearance = fmt::format("the {} was not found under the end face", surface);
+  if (f.found) {
+    drawing.lines_M.push_back({f.p_M_face, f.p_M_surface});
+    drawing.points_M.emplace_back(f.p_M_surface, fmt::format("{} nearest", surface));
+    clearance = fmt::format("the end face's least distance to the {} is {:.1f} um", surface,
+                            f.distance * 1e6);
+  }
+  const std::string title = fmt::format(
+      "Final tip: section through the tool axis and the beam. The shaft ({:.0f} um across) ends "
+      "in its end face, a flat disc normal to the axis; {} ({} {:.1f} um asked, {:.1f} um "
+      "tolerated).",
+      2.0 * r * 1e6, clearance, c.from_ilm ? "below_ilm" : "above_rpe", c.depth_asked * 1e6,
+      c.depth_tolerance * 1e6);
+  WriteSectionPicture(model, file, c.p_M_tip, u, z, width, height, width / 300.0, drawing, title);
+}
+
+}  // namespace
+
 std::vector<std::filesystem::path> WriteProcedureFiles(const ProcedurePlan& plan,
                                                        const std::filesystem::path& dir) {
   std::error_code error;
@@ -1279,6 +1321,11 @@ std::vector<std::filesystem::path> WriteProcedureFiles(const ProcedurePlan& plan
     for (const auto& f : WriteAnatomyPictures(*plan.path_model, dir, pictures)) {
       files.push_back(f);
     }
+  }
+  if (plan.subretinal_criteria) {
+    const std::filesystem::path tip = dir / "plan_tip.png";
+    WriteTipPicture(*plan.model, *plan.subretinal_criteria, tip);
+    files.push_back(tip);
   }
   if (plan.model->octree() != nullptr) {
     WriteOcTreeFile(*plan.model, dir / "anatomy.bt");

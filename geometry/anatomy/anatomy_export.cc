@@ -135,6 +135,7 @@ struct Raster {
   // Drawn over it, in raster units (u across columns, v down rows, cell centres at integers).
   std::vector<cv::Point2d> path;
   std::vector<std::pair<cv::Point2d, std::string>> points;
+  std::vector<std::vector<cv::Point2d>> lines;  // drawn in white
 };
 
 int TextWidth(const std::string& text) {
@@ -229,6 +230,12 @@ cv::Mat Render(const Raster& r, const std::string& title,
     for (const cv::Point2d& q : r.path) line.push_back(to_pixel(q));
     cv::polylines(section, line, false, cv::Scalar(0, 0, 0), 4, cv::LINE_AA);
     cv::polylines(section, line, false, cv::Scalar(0, 230, 255), 2, cv::LINE_AA);
+  }
+  for (const std::vector<cv::Point2d>& polyline : r.lines) {
+    std::vector<cv::Point> line;
+    for (const cv::Point2d& q : polyline) line.push_back(to_pixel(q));
+    cv::polylines(section, line, false, cv::Scalar(0, 0, 0), 4, cv::LINE_AA);
+    cv::polylines(section, line, false, cv::Scalar(255, 255, 255), 2, cv::LINE_AA);
   }
   // Names alternate above and below their points, so that two points close together stay
   // readable.
@@ -581,6 +588,52 @@ std::vector<std::filesystem::path> WriteAnatomyPictures(const AnatomyModel& mode
            Render(r, "En face: first tissue met from above (z_A = 0 down); ticks: B-scans", marks));
   written.push_back(file);
   return written;
+}
+
+void WriteSectionPicture(const AnatomyModel& model, const std::filesystem::path& file,
+                         const Eigen::Vector3d& p_M_centre, const Eigen::Vector3d& u_M,
+                         const Eigen::Vector3d& v_M, double width, double height, double pixel,
+                         const SectionDrawing& drawing, const std::string& title) {
+  constexpr double kTolerance = 1e-9;
+  if (std::abs(u_M.norm() - 1.0) > kTolerance || std::abs(v_M.norm() - 1.0) > kTolerance ||
+      std::abs(u_M.dot(v_M)) > kTolerance) {
+    throw std::invalid_argument("WriteSectionPicture: u_M and v_M must be orthonormal");
+  }
+  const auto samples = [&](double length, const char* name) {
+    const double n = length / pixel;
+    if (!(pixel > 0.0) || !(length > 0.0) || !std::isfinite(n) || n < 2.0 || n > 4096.0) {
+      throw std::invalid_argument(
+          fmt::format("WriteSectionPicture: {} {} m at a pixel of {} m gives {} samples; "
+                      "expected 2 to 4096",
+                      name, length, pixel, n));
+    }
+    return static_cast<int>(std::lround(n));
+  };
+  Raster r;
+  r.cols = samples(width, "width");
+  r.rows = samples(height, "height");
+  r.su = r.sv = pixel;
+  // Sample (u, v)'s centre lies at the corner + (u + ½, v + ½) pixels.
+  const Eigen::Vector3d corner =
+      p_M_centre - 0.5 * r.cols * pixel * u_M - 0.5 * r.rows * pixel * v_M;
+  r.labels.resize(static_cast<std::size_t>(r.cols) * r.rows);
+  for (int v = 0; v < r.rows; ++v) {
+    for (int u = 0; u < r.cols; ++u) {
+      r.labels[static_cast<std::size_t>(v) * r.cols + u] =
+          model.LabelAt(corner + ((u + 0.5) * pixel) * u_M + ((v + 0.5) * pixel) * v_M);
+    }
+  }
+  const auto to_raster = [&](const Eigen::Vector3d& p_M) {
+    const Eigen::Vector3d d = p_M - corner;
+    return cv::Point2d(d.dot(u_M) / pixel - 0.5, d.dot(v_M) / pixel - 0.5);
+  };
+  for (const std::vector<Eigen::Vector3d>& line : drawing.lines_M) {
+    std::vector<cv::Point2d> projected;
+    for (const Eigen::Vector3d& p : line) projected.push_back(to_raster(p));
+    r.lines.push_back(std::move(projected));
+  }
+  for (const auto& [p_M, name] : drawing.points_M) r.points.emplace_back(to_raster(p_M), name);
+  WritePng(file, Render(r, title, {}));
 }
 
 }  // namespace sclera

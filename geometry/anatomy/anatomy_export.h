@@ -89,4 +89,22 @@ std::vector<std::filesystem::path> WriteAnatomyPictures(const AnatomyModel& mode
                                                         const std::filesystem::path& dir,
                                                         const PictureOptions& options);
 
+/// A section of the model in any plane, with lines drawn in it: the plane through `p_M_centre`
+/// spanned by `u_M` (to the right) and `v_M` (down), `width` × `height` [m] about the centre,
+/// sampled every `pixel` [m] (LabelAt in the model's current M). `lines_M` are polylines drawn in
+/// white over the labels, `points_M` named points (both projected onto the plane), and the
+/// picture carries the title, a legend of the labels present and a scale bar, at its physical
+/// aspect ratio, as WriteAnatomyPictures' pictures.
+struct SectionDrawing {
+  std::vector<std::vector<Eigen::Vector3d>> lines_M;
+  std::vector<std::pair<Eigen::Vector3d, std::string>> points_M;
+};
+/// @throws std::invalid_argument for u_M and v_M not orthonormal, or a size or pixel that is not
+///         positive or leaves fewer than 2 or more than 4096 samples along a side.
+/// @throws std::runtime_error naming the file when it cannot be written.
+void WriteSectionPicture(const AnatomyModel& model, const std::filesystem::path& file,
+                         const Eigen::Vector3d& p_M_centre, const Eigen::Vector3d& u_M,
+                         const Eigen::Vector3d& v_M, double width, double height, double pixel,
+                         const SectionDrawing& drawing, const std::string& title);
+
 }  // namespace sclera

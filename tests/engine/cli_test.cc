@@ -760,8 +760,11 @@ TEST(Cli, PlanDryRunsTheShippedSubretinalTask) {
   std::set<std::string> names;
   for (const Json& f : j["files"])
     names.insert(std::filesystem::path(f.get<std::string>()).filename());
-  for (const char* name : {"trajectory.csv", "report.json", "plan_enface.png", "anatomy.bt"}) {
+  // The final tip's close-up (the end face over the RPE) among them, and written.
+  for (const char* name :
+       {"trajectory.csv", "report.json", "plan_enface.png", "plan_tip.png", "anatomy.bt"}) {
     EXPECT_EQ(names.count(name), 1u) << name;
+    EXPECT_GT(std::filesystem::file_size(dir / name), 0u) << name;
   }
   // B-scans through the target on the scan and through the target and incision on the globe.
   for (const std::string prefix : {"plan_bscan_", "globe_bscan_"}) {
