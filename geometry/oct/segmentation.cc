@@ -115,7 +115,10 @@ std::vector<Recipe> Recipes(EyeKind kind) {
                  .min_score = 3.0});
     return r;
   }
-  // 0 cornea_anterior: air over the epithelium, then the stroma's signal for ≥ 0.6 mm.
+  // 0 cornea_anterior: air over the epithelium, then the stroma's signal for ≥ 0.6 mm. Noise
+  // alone scores ≲ 2.5 dB here (its mean is ≤ 1.6 dB above a black level at or above its median,
+  // and the bright side is at most 1.5 × the 350 µm body's mean), so 5 dB is a cornea even on a
+  // faint display (a 40 dB scanner under a high gamma shows the stroma 5–8 dB above black).
   r.push_back({.label = "cornea_anterior",
                .dark = 60 * kUm,
                .near = 20 * kUm,
@@ -125,18 +128,24 @@ std::vector<Recipe> Recipes(EyeKind kind) {
                .body_end = 600 * kUm,
                .body_weight = 1.5,
                .max_slope = 2.5,
-               .min_score = 10.0});
-  // 1 cornea_posterior: endothelium and stroma over the aqueous.
+               .min_score = 5.0});
+  // 1 cornea_posterior: endothelium and stroma over the aqueous — the lower end of the stroma that
+  // begins at the front, so the 100–300 µm above the edge are stroma (the iris' or the capsule's
+  // lower edges have the aqueous above them); as faint as the front may be.
   r.push_back({.label = "cornea_posterior",
                .polarity = Polarity::kBrightToDark,
                .dark = 80 * kUm,
                .near = 20 * kUm,
                .far = 40 * kUm,
+               .body = BodyRule::kRequire,
+               .body_begin = 100 * kUm,
+               .body_end = 300 * kUm,
+               .body_weight = 1.5,
                .reference = 0,
                .band_min = 300 * kUm,
                .band_max = 3 * kMm,
                .max_slope = 2.5,
-               .min_score = 10.0});
+               .min_score = 5.0});
   // 2 iris_anterior: aqueous over a bright band whose signal is gone 0.4 mm below.
   r.push_back({.label = "iris_anterior",
                .dark = 40 * kUm,
@@ -149,6 +158,7 @@ std::vector<Recipe> Recipes(EyeKind kind) {
                .reference = 1,
                .band_min = 20 * kUm,
                .band_max = 6 * kMm,
+               .interpolate_reference = false,
                .max_slope = 2.5,
                .min_score = 10.0});
   // 3 iris_posterior: a clear bright-to-dark step at the iris' back — only where the iris has

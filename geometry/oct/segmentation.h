@@ -56,8 +56,10 @@ struct SegmentationOptions {
 /// the outer retina with no dark layer beneath it — the RPE over the choroid, where the
 /// ellipsoid zone lies over the dark outer segments — searched parallel to the ILM, then its
 /// dark-to-bright step just above that layer's centre).
-/// Anterior: cornea_anterior (air → epithelium, stroma beneath); cornea_posterior (endothelium
-/// → aqueous); iris_anterior (aqueous → iris, whose signal dies out within its thickness);
+/// Anterior: cornea_anterior (air → epithelium, stroma beneath; 5 dB, which noise does not
+/// reach, so that a faint display's cornea is found); cornea_posterior (endothelium → aqueous,
+/// stroma above); iris_anterior (aqueous → iris, whose signal dies out within its thickness;
+/// only under A-scans where the cornea's back was found);
 /// lens_anterior (aqueous → capsule, from 0.5 mm below the cornea's back: the pupil's chamber is
 /// deeper; where the iris claims a column the iris stays; where most of a B-scan's capsule shows
 /// the cortex' signal beneath, columns without it are a tool's surface or the iris and are

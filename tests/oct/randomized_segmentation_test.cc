@@ -245,9 +245,7 @@ TEST(RandomizedSegmentationSweep, AnteriorAcceptanceSet) {
 // acceptance bars are the acceptance sets', which the segmentation does not meet yet (see the
 // README's "Perception on randomized scans"). The posterior capsule is seen in one scan of the
 // subset and not found there, so only its error where found and that it is not invented are
-// asserted; the corneal back's bar was lowered from 88 % when dB voxels' black level moved to
-// the noise's median (two faint float scans, seeds 3 and 20, lose its edge as integer displays
-// of their sensitivity did before).
+// asserted.
 TEST(RandomizedSegmentation, PosteriorSeededSubset) {
   Sweep(EyeKind::kPosterior, 20, 1, {.max_voxels = 4'000'000},
         {{"ilm", {0.67, 0.78, 1.0}}, {"rpe", {0.94, 0.80, 1.0}}});
@@ -255,12 +253,30 @@ TEST(RandomizedSegmentation, PosteriorSeededSubset) {
 
 TEST(RandomizedSegmentation, AnteriorSeededSubset) {
   Sweep(EyeKind::kAnterior, 20, 1, {.max_voxels = 4'000'000},
-        {{"cornea_anterior", {0.65, 0.96, 1.0}},
-         {"cornea_posterior", {1.51, 0.81, 1.0}},
-         {"iris_anterior", {0.78, 0.35, 1.0}},
+        {{"cornea_anterior", {0.67, 0.96, 1.0}},
+         {"cornea_posterior", {0.73, 0.97, 1.0}},
+         {"iris_anterior", {0.78, 0.34, 1.0}},
          {"iris_posterior", {kMaxMae, 0.0, 1.0}},
-         {"lens_anterior", {0.77, 0.88, 1.0}},
+         {"lens_anterior", {0.80, 0.97, 1.0}},
          {"lens_posterior", {kMaxMae, 0.0, 1.0}}});
+}
+
+// Faint displays: scanners of 42–44 dB sensitivity under a display floor of 6–7 dB (and a gamma
+// up to 1.54) show the corneal stroma only 5–8 dB above black. The cornea's front and back must
+// be found there all the same — an edge of 10 dB had lost both, and every surface below them
+// (these three scans: the front on 3 %, 9 % and 8 % of their A-scans, the back on none).
+TEST(RandomizedSegmentation, FindsTheCorneaOnFaintDisplays) {
+  for (const std::uint64_t seed : {300'010u, 300'082u, 300'093u}) {
+    const ToolMode mode = seed % 2 ? ToolMode::kTool : ToolMode::kNoTool;
+    const Outcome o = SegmentRandomized(
+        test::SampleScanConditions(seed, EyeKind::kAnterior, mode, test::GeneratorLimits{}));
+    const Tally& front = o.labels[0];
+    const Tally& back = o.labels[1];
+    EXPECT_GE(front.found_fraction(), 0.95) << o.line;
+    EXPECT_LE(front.mae(), 1.0) << o.line;
+    EXPECT_GE(back.found_fraction(), 0.75) << o.line;
+    EXPECT_LE(back.mae(), kMaxMae) << o.line;
+  }
 }
 
 #endif
