@@ -1249,7 +1249,9 @@ void WriteTipPicture(const AnatomyModel& model, const SubretinalCriteria& c,
   const double width = std::max(0.25e-3, 10.0 * r);
   const double height = 0.75 * width;
   // In the plane, the end face's edge-on segment: the tip ± r along the in-plane normal.
-  const Eigen::Vector3d n = (z - z.dot(c.z_M_tool) * c.z_M_tool).normalized();
+  // (A vertical axis has no such normal of its own: the picture's horizontal then.)
+  const Eigen::Vector3d tilt = z - z.dot(c.z_M_tool) * c.z_M_tool;
+  const Eigen::Vector3d n = tilt.norm() < 1e-6 ? u : tilt.normalized();
   const Eigen::Vector3d back = -c.z_M_tool * width;  // far enough to leave the picture
   SectionDrawing drawing;
   drawing.lines_M.push_back(
