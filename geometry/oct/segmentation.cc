@@ -33,7 +33,8 @@ constexpr float kMinSignal = 5.0f;
 enum class Polarity { kDarkToBright, kBrightToDark };
 
 // What the signal well past the bright side must look like: the cornea's stroma keeps a moderate
-// signal (required), the pigmented iris extinguishes it (penalized), and the lens' cortex shines
+// signal (required), the pigmented iris extinguishes it (penalized by how much it outshines the
+// noise, wherever the display shows the noise), and the lens' cortex shines
 // on beneath the capsule wherever the scan is sensitive enough to show it (required where most
 // of the B-scan's columns of the surface show it: a tool's surface or the iris over their
 // shadows have nothing beneath, while on a faint scan the capsule alone is all there is).
@@ -61,7 +62,9 @@ struct Recipe {
   int exclusive_with = -1;  // a surface that cannot share a column with this one (iris ⟂ lens)
   bool yields = false;      // where both are found the other stays (else the stronger edge)
   // A layer across the pupil (the lens' capsule) does not end in open fluid: a run of its
-  // columns with both ends there is removed (a tool's surface over the aqueous).
+  // columns with both ends there is removed (a tool's surface over the aqueous). Nor does it
+  // step: of two runs that meet with a step the layer cannot make, the upper one is what lies
+  // over it (a tool's surface, the iris at the pupil's margin) and is removed.
   bool spans = false;
   double max_slope = 1.0;   // image depth per lateral distance (relative to the reference's when
                             // flattened)
@@ -262,14 +265,15 @@ int Rows(double length, double spacing, int at_least) {
 class BScanSegmenter {
  public:
   BScanSegmenter(const std::vector<Recipe>& recipes, const internal::BScanLayout& layout,
-                 const SegmentationOptions& options, int coarse_factor)
+                 const SegmentationOptions& options, int coarse_factor, float noise)
       : recipes_(recipes),
         order_(ProcessingOrder(recipes)),
         rows_(static_cast<int>(layout.rows)),
         columns_(static_cast<int>(layout.columns)),
         lateral_halfwidth_(std::max(
             0, static_cast<int>(std::lround(options.lateral_smoothing / layout.column_spacing)))),
-        factor_(coarse_factor) {
+        factor_(coarse_factor),
+        noise_(noise) {
     const double dd = layout.row_spacing, dx = layout.column_spacing;
     for (const Recipe& r : recipes_) {
       RowWindows w;
@@ -306,7 +310,7 @@ class BScanSegmenter {
       internal::BScanLayout coarse = layout;
       coarse.rows = (layout.rows + factor_ - 1) / factor_;
       coarse.row_spacing = layout.row_spacing * factor_;
-      coarse_ = std::make_unique<BScanSegmenter>(recipes, coarse, options, 1);
+      coarse_ = std::make_unique<BScanSegmenter>(recipes, coarse, options, 1, noise);
     }
   }
 
@@ -410,7 +414,8 @@ class BScanSegmenter {
       }
       if (r.body == BodyRule::kRequire) bright = std::min(bright, weight * body);
       float e = bright - dark;
-      if (r.body == BodyRule::kPenalize) e -= weight * body;
+      // Penalized by the body's excess over the noise (as far as the body lies in the A-scan).
+      if (r.body == BodyRule::kPenalize) e -= weight * std::max(0.0f, body - noise_);
       if (min_level > 0.0f) e = std::min(e, bright - min_level);
       if (dark > max_dark) e -= 4.0f * (dark - max_dark);
       if (w.ridge > 0) {
@@ -722,7 +727,10 @@ class BScanSegmenter {
     }
     // After the iris has taken its columns: among the capsule's own, the cortex decides.
     if (r.body == BodyRule::kRequireWhereSeen) RequireBodyWhereSeen(s, path, &out);
-    if (r.spans) RemoveFloatingRuns(s, &out);
+    if (r.spans) {
+      KeepLowerRuns(s, &out);
+      RemoveFloatingRuns(s, &out);
+    }
   }
 
   // Whether the A-scans beside column `end` (toward `step`) show open fluid where surface s would
@@ -765,6 +773,42 @@ class BScanSegmenter {
     if (2 * seen < found) return;
     for (int x = 0; x < columns_; ++x) {
       if (!body_seen_[x]) (*out)[x] = kNaN;
+    }
+  }
+
+  // The runs of surface s's columns: contiguous columns without a step the surface cannot make
+  // (more than its largest slope allows, and a row).
+  void Runs(int s, const std::vector<float>& rows) {
+    const auto step = static_cast<float>(windows_[s].max_jump + 1);
+    runs_.clear();
+    for (int x = 0; x < columns_;) {
+      if (std::isnan(rows[x])) {
+        ++x;
+        continue;
+      }
+      const int a = x++;
+      while (x < columns_ && !std::isnan(rows[x]) && std::abs(rows[x] - rows[x - 1]) <= step) ++x;
+      runs_.push_back({a, x - 1});
+    }
+  }
+
+  // Of two runs of surface s's columns that meet with a step it cannot make, removes the upper
+  // one, until none are left.
+  void KeepLowerRuns(int s, std::vector<float>* out) {
+    const RowWindows& w = windows_[s];
+    std::vector<float>& rows = *out;
+    for (bool changed = true; changed;) {
+      changed = false;
+      Runs(s, rows);
+      for (std::size_t k = 0; k + 1 < runs_.size(); ++k) {
+        const int e = runs_[k][1], b = runs_[k + 1][0];
+        const float step = rows[b] - rows[e];
+        if (std::abs(step) <= static_cast<float>(w.max_jump * (b - e) + 1)) continue;
+        const std::array<int, 2> upper = step > 0.0f ? runs_[k] : runs_[k + 1];
+        std::fill(rows.begin() + upper[0], rows.begin() + upper[1] + 1, kNaN);
+        changed = true;
+        break;
+      }
     }
   }
 
@@ -845,6 +889,7 @@ class BScanSegmenter {
   int rows_, columns_;
   int lateral_halfwidth_;
   int factor_ = 1;
+  float noise_ = 0.0f;      // the noise' median above black [dB]
   int box_halfwidth_ = -1;  // of box_prefix_ as computed
   int fit_halfwidth_ = 1, search_halfwidth_ = 1, refine_halfwidth_ = 1;
   std::array<int, 2> reach_columns_ = {1, 1};  // nearest and farthest A-scans OpenFluidBeside sees
@@ -854,6 +899,7 @@ class BScanSegmenter {
   std::vector<float> stretch_, minima_, ref_, inverse_;
   std::vector<int> queue_, anchor_;
   std::vector<bool> has_anchor_, body_seen_;
+  std::vector<std::array<int, 2>> runs_;
   std::vector<std::vector<float>> strength_, guides_;
   std::vector<float> profile_;
   std::vector<int> counts_;
@@ -931,7 +977,7 @@ std::vector<LabelledSurface> SegmentSurfaces(const Volume& volume,
   threads = std::clamp<std::int64_t>(threads, 1, std::max<std::int64_t>(1, count));
   std::atomic<std::int64_t> next{0};
   const auto work = [&] {
-    BScanSegmenter segmenter(recipes, layout, options, coarse_factor);
+    BScanSegmenter segmenter(recipes, layout, options, coarse_factor, map.noise);
     Eigen::MatrixXf db;
     std::vector<std::vector<float>> rows;
     for (std::int64_t j = next++; j < count; j = next++) {

@@ -103,26 +103,34 @@ double VoxelQuantile(const Volume& volume, double fraction) {
 constexpr double kNoiseMedianOver10thDb = 8.1815;
 constexpr double kNoise25thOver10thDb = 4.3624;
 
+// The noise' median from the 10th and 25th percentiles of the voxels: 8.18 dB above the 10th
+// where they show the noise whole (their spread is then the noise' own 4.36 dB), at the 10th
+// where they clip it (the two coincide), in between as far as the spread shows.
+namespace {
+double NoiseMedian(const Volume& volume) {
+  const double q10 = VoxelQuantile(volume, 0.1), q25 = VoxelQuantile(volume, 0.25);
+  const double shown = std::clamp((q25 - q10) / kNoise25thOver10thDb, 0.0, 1.0);
+  return q10 + shown * kNoiseMedianOver10thDb;
+}
+}  // namespace
+
 IntensityMap DecibelMap(const Volume& volume, double range_db) {
   IntensityMap map;
   switch (volume.type()) {
     case VoxelType::kUInt8:
       map.scale = static_cast<float>(range_db / 255.0);
+      map.noise = std::max(0.0f, static_cast<float>(NoiseMedian(volume)) * map.scale);
       break;
     case VoxelType::kUInt16:
       map.scale = static_cast<float>(range_db / 65535.0);
+      map.noise = std::max(0.0f, static_cast<float>(NoiseMedian(volume)) * map.scale);
       break;
     case VoxelType::kFloat32: {
       map.scale = 1.0f;
       map.ceiling = static_cast<float>(range_db);
-      // Black at the noise's median, as an integer display whose black level is the noise: the
-      // 10th and 25th percentiles lie in the noise (most of a scan is fluid, air or shadow).
-      // Where the voxels show the noise whole, their spread is the noise's own (4.36 dB) and
-      // black moves 8.18 dB above the 10th percentile; where they clip it (a black level of
-      // their own) the two coincide and black stays at the clip.
-      const double q10 = VoxelQuantile(volume, 0.1), q25 = VoxelQuantile(volume, 0.25);
-      const double shown = std::clamp((q25 - q10) / kNoise25thOver10thDb, 0.0, 1.0);
-      map.offset = static_cast<float>(q10 + shown * kNoiseMedianOver10thDb);
+      // Black at the noise's median, as an integer display whose black level is the noise (the
+      // 10th and 25th percentiles lie in the noise: most of a scan is fluid, air or shadow).
+      map.offset = static_cast<float>(NoiseMedian(volume));
       break;
     }
   }

@@ -29,6 +29,9 @@ struct IntensityMap {
   float scale = 1.0f;
   float offset = 0.0f;
   float ceiling = 1e30f;
+  /// The speckle noise' median on the mapped scale [dB]: 0 where black is at the noise (or the
+  /// display clips it there), else how far above black the display shows it.
+  float noise = 0.0f;
 };
 
 /// Fills `out` (rows × columns, resized) with B-scan `index` through `map`.

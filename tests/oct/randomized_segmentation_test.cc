@@ -33,6 +33,7 @@ struct Bars {
   double max_mae = kMaxMae;
   double min_found = kMinFound;  // 0: not asserted (see the subsets)
   double min_absent_right = kMinAbsentRight;
+  double max_found_hidden = 1.0;  // of the A-scans where the surface is absent or hidden
 };
 using BarsOf = std::map<std::string, Bars>;  // labels not listed: the acceptance bars
 
@@ -65,6 +66,9 @@ struct Tally {
   }
   [[nodiscard]] double absent_right() const {
     return absent_scans ? static_cast<double>(absent_reported) / absent_scans : 1.0;
+  }
+  [[nodiscard]] double found_hidden() const {
+    return hidden ? static_cast<double>(invented) / hidden : 0.0;
   }
 };
 
@@ -223,6 +227,9 @@ void Sweep(EyeKind kind, int count, std::uint64_t first_seed, const test::Genera
     EXPECT_GE(overall[s].absent_right(), bars.min_absent_right)
         << labels[s] << ": invented in " << overall[s].absent_scans - overall[s].absent_reported
         << " of the " << overall[s].absent_scans << " scans without it";
+    EXPECT_LE(overall[s].found_hidden(), bars.max_found_hidden)
+        << labels[s] << ": found on " << overall[s].invented << " of the " << overall[s].hidden
+        << " A-scans where it is absent or hidden";
   }
 }
 
@@ -240,8 +247,9 @@ TEST(RandomizedSegmentationSweep, AnteriorAcceptanceSet) {
 
 // The subsets keep volumes under 4 M voxels (the acceptance sets: 6 M) to stay within CI's time.
 // They guard what the segmentation reaches today on these seeded volumes (a characterization:
-// each figure as measured at the commit that set it, with 2 points of found fraction and a
-// quarter of an axial sample of error to spare, so that a regression fails here). The
+// each figure as measured at the commit that set it, with 2 points of found fraction, a quarter
+// of an axial sample of error and 2 points of A-scans found where the surface is hidden to spare,
+// so that a regression fails here). The
 // acceptance bars are the acceptance sets', which the segmentation does not meet yet (see the
 // README's "Perception on randomized scans"). The posterior capsule is seen in one scan of the
 // subset and not found there, so only its error where found and that it is not invented are
@@ -255,9 +263,9 @@ TEST(RandomizedSegmentation, AnteriorSeededSubset) {
   Sweep(EyeKind::kAnterior, 20, 1, {.max_voxels = 4'000'000},
         {{"cornea_anterior", {0.67, 0.96, 1.0}},
          {"cornea_posterior", {0.73, 0.97, 1.0}},
-         {"iris_anterior", {0.78, 0.34, 1.0}},
+         {"iris_anterior", {0.76, 0.38, 1.0, 0.02}},
          {"iris_posterior", {kMaxMae, 0.0, 1.0}},
-         {"lens_anterior", {0.80, 0.97, 1.0}},
+         {"lens_anterior", {0.80, 0.97, 1.0, 0.086}},
          {"lens_posterior", {kMaxMae, 0.0, 1.0}}});
 }
 
@@ -276,6 +284,34 @@ TEST(RandomizedSegmentation, FindsTheCorneaOnFaintDisplays) {
     EXPECT_LE(front.mae(), 1.0) << o.line;
     EXPECT_GE(back.found_fraction(), 0.75) << o.line;
     EXPECT_LE(back.mae(), kMaxMae) << o.line;
+  }
+}
+
+// The iris against the lens' capsule, and the capsule against a tool's surface over it, on scans
+// that confused them:
+// - 400001 (16-bit, its display showing the noise 4 dB above black): an absolute penalty on the
+//   signal beneath took the noise under the iris for tissue and lost it everywhere, and the
+//   lens' capsule took its place (on 77 % of the A-scans where the lens is hidden);
+// - 400037: the same on an 8-bit display, the iris near the depth range's end, where the lens
+//   stepped up from the capsule in the pupil onto it (on half of them);
+// - 400005: a tool's upper surface over the capsule, in the tool's shadow, read as the lens
+//   (25 %).
+TEST(RandomizedSegmentation, TellsTheIrisFromTheLensAndTheLensFromATool) {
+  struct Case {
+    std::uint64_t seed;
+    double min_iris_found;   // of the A-scans where the iris is visible
+    double max_lens_hidden;  // of those where the lens is absent or hidden
+  };
+  for (const Case& c :
+       {Case{400'001u, 0.80, 0.10}, Case{400'037u, 0.75, 0.10}, Case{400'005u, 0.0, 0.05}}) {
+    const ToolMode mode = c.seed % 2 ? ToolMode::kTool : ToolMode::kNoTool;
+    const Outcome o = SegmentRandomized(
+        test::SampleScanConditions(c.seed, EyeKind::kAnterior, mode, test::GeneratorLimits{}));
+    const Tally& iris = o.labels[2];
+    const Tally& lens = o.labels[4];
+    EXPECT_GE(iris.found_fraction(), c.min_iris_found) << o.line;
+    EXPECT_LE(lens.found_hidden(), c.max_lens_hidden)
+        << lens.invented << " of " << lens.hidden << ": " << o.line;
   }
 }
 
