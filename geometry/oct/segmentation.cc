@@ -182,8 +182,9 @@ std::vector<Recipe> Recipes(EyeKind kind) {
   // 4 lens_anterior: aqueous over the capsule (its bright side is the capsule alone), the cortex
   // beneath where the B-scan shows it. Where the iris claims the same A-scan the iris stays. The
   // lens is seen through the pupil, where the chamber is over a millimetre deep (≈ 2.1 mm at its
-  // centre, ≈ 1.5 mm at a dilated pupil's margin): it is searched from 0.5 mm below the cornea's
-  // back (the iris' root at the chamber's angle, just below it, is no capsule).
+  // centre, ≈ 1.5 mm at a dilated pupil's margin in a shallow chamber): it is searched from 1 mm
+  // below the cornea's back (the iris' root at the chamber's angle, just below it, is no capsule,
+  // nor is a tool within a millimetre of the cornea, its shaft's end an arc over its shadow).
   r.push_back({.label = "lens_anterior",
                .dark = 40 * kUm,
                .near = 20 * kUm,
@@ -192,7 +193,7 @@ std::vector<Recipe> Recipes(EyeKind kind) {
                .body_begin = 400 * kUm,
                .body_end = 900 * kUm,
                .reference = 1,
-               .band_min = 500 * kUm,
+               .band_min = 1 * kMm,
                .band_max = 6 * kMm,
                .exclusive_with = 2,
                .yields = true,

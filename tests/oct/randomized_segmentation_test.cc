@@ -265,7 +265,7 @@ TEST(RandomizedSegmentation, AnteriorSeededSubset) {
          {"cornea_posterior", {0.73, 0.97, 1.0}},
          {"iris_anterior", {0.76, 0.38, 1.0, 0.02}},
          {"iris_posterior", {kMaxMae, 0.0, 1.0}},
-         {"lens_anterior", {0.80, 0.97, 1.0, 0.086}},
+         {"lens_anterior", {0.80, 0.97, 1.0, 0.062}},
          {"lens_posterior", {kMaxMae, 0.0, 1.0}}});
 }
 
@@ -295,15 +295,17 @@ TEST(RandomizedSegmentation, FindsTheCorneaOnFaintDisplays) {
 // - 400037: the same on an 8-bit display, the iris near the depth range's end, where the lens
 //   stepped up from the capsule in the pupil onto it (on half of them);
 // - 400005: a tool's upper surface over the capsule, in the tool's shadow, read as the lens
-//   (25 %).
+//   (25 %);
+// - 300029: a scan without the lens (it lies past the depth range), where the rounded end of a
+//   tool's shaft 0.8 mm below the cornea's back read as the lens (on 629 A-scans).
 TEST(RandomizedSegmentation, TellsTheIrisFromTheLensAndTheLensFromATool) {
   struct Case {
     std::uint64_t seed;
     double min_iris_found;   // of the A-scans where the iris is visible
     double max_lens_hidden;  // of those where the lens is absent or hidden
   };
-  for (const Case& c :
-       {Case{400'001u, 0.80, 0.10}, Case{400'037u, 0.75, 0.10}, Case{400'005u, 0.0, 0.05}}) {
+  for (const Case& c : {Case{400'001u, 0.80, 0.10}, Case{400'037u, 0.75, 0.10},
+                        Case{400'005u, 0.0, 0.05}, Case{300'029u, 0.0, 0.0}}) {
     const ToolMode mode = c.seed % 2 ? ToolMode::kTool : ToolMode::kNoTool;
     const Outcome o = SegmentRandomized(
         test::SampleScanConditions(c.seed, EyeKind::kAnterior, mode, test::GeneratorLimits{}));
