@@ -58,11 +58,12 @@ struct SegmentationOptions {
 /// dark-to-bright step just above that layer's centre).
 /// Anterior: cornea_anterior (air → epithelium, stroma beneath; 5 dB, which noise does not
 /// reach, so that a faint display's cornea is found); cornea_posterior (endothelium → aqueous,
-/// stroma above); iris_anterior (aqueous → iris, whose signal dies out within its thickness;
-/// only under A-scans where the cornea's back was found);
-/// lens_anterior (aqueous → capsule, from 0.5 mm below the cornea's back: the pupil's chamber is
-/// deeper; where the iris claims a column the iris stays; where most of a B-scan's capsule shows
-/// the cortex' signal beneath, columns without it are a tool's surface or the iris and are
+/// stroma above); iris_anterior (aqueous → iris, whose signal dies out within its thickness —
+/// measured from the noise' level, wherever the display shows it; only under A-scans where the
+/// cornea's back was found); lens_anterior (aqueous → capsule, from 1 mm below the cornea's back:
+/// the pupil's chamber is deeper; where the iris claims a column the iris stays; where most of a
+/// B-scan's capsule shows the cortex' signal beneath, columns without it are a tool's surface or
+/// the iris and are dropped; of two runs meeting with a step it cannot make, the upper one is
 /// dropped; a run of columns whose both ends lie in open fluid is no capsule); iris_posterior
 /// (only where a clear step is seen, which the iris' own shadow usually prevents);
 /// lens_posterior (capsule → vitreous, ≥ 3 mm below the anterior capsule, where the lens is

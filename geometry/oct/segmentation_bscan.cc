@@ -80,7 +80,10 @@ void ReadBScan(const Volume& volume, const BScanLayout& layout, std::int64_t ind
   }
 }
 
-double VoxelQuantile(const Volume& volume, double fraction) {
+namespace {
+
+// The finite voxels of an even subsample of ≤ 1e6.
+std::vector<double> VoxelSample(const Volume& volume) {
   const std::int64_t n = volume.voxel_count();
   // An odd stride so that a subsample does not alias with the axes' periodicity.
   std::int64_t step = std::max<std::int64_t>(1, n / 1000000) | 1;
@@ -90,11 +93,23 @@ double VoxelQuantile(const Volume& volume, double fraction) {
     const double v = volume.ValueAt(i);
     if (std::isfinite(v)) sample.push_back(v);
   }
+  return sample;
+}
+
+// The value below which `fraction` of the sample lies (reorders it; 0 when empty).
+double QuantileOf(std::vector<double>& sample, double fraction) {
   if (sample.empty()) return 0.0;
   const auto k = static_cast<std::size_t>(std::clamp(fraction, 0.0, 1.0) *
                                           static_cast<double>(sample.size() - 1));
   std::nth_element(sample.begin(), sample.begin() + static_cast<std::ptrdiff_t>(k), sample.end());
   return sample[k];
+}
+
+}  // namespace
+
+double VoxelQuantile(const Volume& volume, double fraction) {
+  std::vector<double> sample = VoxelSample(volume);
+  return QuantileOf(sample, fraction);
 }
 
 // Speckle noise' intensity is exponentially distributed: in dB its median lies
@@ -108,7 +123,8 @@ constexpr double kNoise25thOver10thDb = 4.3624;
 // where they clip it (the two coincide), in between as far as the spread shows.
 namespace {
 double NoiseMedian(const Volume& volume) {
-  const double q10 = VoxelQuantile(volume, 0.1), q25 = VoxelQuantile(volume, 0.25);
+  std::vector<double> sample = VoxelSample(volume);
+  const double q25 = QuantileOf(sample, 0.25), q10 = QuantileOf(sample, 0.1);
   const double shown = std::clamp((q25 - q10) / kNoise25thOver10thDb, 0.0, 1.0);
   return q10 + shown * kNoiseMedianOver10thDb;
 }
@@ -118,11 +134,9 @@ IntensityMap DecibelMap(const Volume& volume, double range_db) {
   IntensityMap map;
   switch (volume.type()) {
     case VoxelType::kUInt8:
-      map.scale = static_cast<float>(range_db / 255.0);
-      map.noise = std::max(0.0f, static_cast<float>(NoiseMedian(volume)) * map.scale);
-      break;
     case VoxelType::kUInt16:
-      map.scale = static_cast<float>(range_db / 65535.0);
+      map.scale =
+          static_cast<float>(range_db / (volume.type() == VoxelType::kUInt8 ? 255.0 : 65535.0));
       map.noise = std::max(0.0f, static_cast<float>(NoiseMedian(volume)) * map.scale);
       break;
     case VoxelType::kFloat32: {

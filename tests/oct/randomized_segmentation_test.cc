@@ -311,7 +311,9 @@ TEST(RandomizedSegmentation, TellsTheIrisFromTheLensAndTheLensFromATool) {
         test::SampleScanConditions(c.seed, EyeKind::kAnterior, mode, test::GeneratorLimits{}));
     const Tally& iris = o.labels[2];
     const Tally& lens = o.labels[4];
-    EXPECT_GE(iris.found_fraction(), c.min_iris_found) << o.line;
+    if (c.min_iris_found > 0.0) {
+      EXPECT_GE(iris.found_fraction(), c.min_iris_found) << o.line;
+    }
     EXPECT_LE(lens.found_hidden(), c.max_lens_hidden)
         << lens.invented << " of " << lens.hidden << ": " << o.line;
   }
