@@ -101,6 +101,34 @@ double Quantile(std::vector<double>* values, double q) {
   return (*values)[static_cast<std::size_t>(k)];
 }
 
+// The `q` percentile of the noise among `samples`, whole A-scans of g.nd samples each: the
+// samples of the blocks of 40 µm (at least 8 samples) whose medians are in the lowest fifth.
+double NoisePercentile(const std::vector<double>& samples, const Grid& g, double q) {
+  const auto block =
+      static_cast<std::size_t>(std::max<std::int64_t>(8, std::llround(40e-6 / g.dd)));
+  const auto nd = static_cast<std::size_t>(g.nd);
+  std::vector<std::size_t> begins;
+  std::vector<double> medians, scratch;
+  for (std::size_t scan = 0; scan + nd <= samples.size(); scan += nd) {
+    for (std::size_t begin = scan; begin + block <= scan + nd; begin += block) {
+      scratch.assign(samples.begin() + static_cast<std::ptrdiff_t>(begin),
+                     samples.begin() + static_cast<std::ptrdiff_t>(begin + block));
+      begins.push_back(begin);
+      medians.push_back(Quantile(&scratch, 0.5));
+    }
+  }
+  if (medians.empty()) return kNaN;
+  scratch = medians;
+  const double darkest = Quantile(&scratch, 0.2);
+  std::vector<double> noise;
+  for (std::size_t i = 0; i < begins.size(); ++i) {
+    if (medians[i] > darkest) continue;
+    noise.insert(noise.end(), samples.begin() + static_cast<std::ptrdiff_t>(begins[i]),
+                 samples.begin() + static_cast<std::ptrdiff_t>(begins[i] + block));
+  }
+  return Quantile(&noise, q);
+}
+
 template <typename T>
 SpecularLevels MeasureLevels(const Volume& volume, const Grid& g,
                              const ToolLocalizationOptions& options) {
@@ -127,9 +155,17 @@ SpecularLevels MeasureLevels(const Volume& volume, const Grid& g,
         }
       },
       row_step);
-  return internal::MakeSpecularLevels<T>(Quantile(&sample, 0.25), Quantile(&maxima, 0.99),
-                                         options.threshold_fraction,
-                                         options.low_threshold_fraction);
+  const double noise_high = NoisePercentile(sample, g, 0.97);  // before Quantile reorders it
+  SpecularLevels levels =
+      internal::MakeSpecularLevels<T>(Quantile(&sample, 0.25), Quantile(&maxima, 0.99),
+                                      options.threshold_fraction, options.low_threshold_fraction);
+  // A sample beneath a surface is lit only where the noise seldom reaches: at least the 97th
+  // percentile of the noise itself, whatever the display does to it (its range, gamma, offset
+  // and black level). The noise is what the darkest fifth of the sampled A-scans' 40 µm blocks
+  // hold (fluid, shadows, beyond the tissue); a fifth of the way from the background to the
+  // threshold lies within the noise's own spread on a display that does not clip it at black.
+  levels.lit = std::max(levels.lit, std::min(noise_high, levels.threshold));
+  return levels;
 }
 
 // The lateral grid's surface samples and their connected components.
@@ -799,7 +835,109 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
     }
     return std::sqrt(FitLineByPca(p).variances[1]) <= options.shaft_radius;
   };
-  const auto members = ToolComponent(map, max_step, 2, levels.threshold, narrow);
+  // Metal is opaque: beneath it is noise, no brighter than the fluid above it (or darker, where
+  // it is seen through a tissue). A tissue surface has its tissue beneath, however faint (the
+  // lens' cortex under its capsule) and fluid above. Judged from the samples 2–7 shadow gaps
+  // beneath and above the set's surfaces in total shadow: the chance that a sample beneath is
+  // the brighter of a pair (the area under the ROC curve, ½ for one distribution) above ½ by
+  // more than 0.05 and three standard errors (neighbouring samples share a speckle grain: a
+  // third of them count).
+  const T* voxels = volume.voxels<T>().data();
+  const std::int64_t gap = std::max<std::int64_t>(1, std::llround(options.shadow_gap / g.dd));
+  const std::int64_t beneath =
+      std::max<std::int64_t>(1, std::llround(options.shadow_length / g.dd));
+  const auto lit_beneath = [&](const std::vector<std::array<std::int64_t, 2>>& set) {
+    std::vector<double> above, below;
+    for (const auto& [ia, ib] : set) {
+      const SurfaceSample& s = map.at(ia, ib);
+      const std::int64_t k = std::llround(s.k);
+      if (!s.total_shadow || k - 2 * gap - beneath < 0 || k + 2 * gap + beneath > g.nd) continue;
+      const T* column = voxels + ia * g.sa + ib * g.sb;
+      for (std::int64_t j = 0; j < beneath; ++j) {
+        below.push_back(static_cast<double>(column[(k + 2 * gap + j) * g.sd]));
+        above.push_back(static_cast<double>(column[(k - 2 * gap - j) * g.sd]));
+      }
+    }
+    if (below.empty()) return false;
+    std::sort(above.begin(), above.end());
+    double brighter = 0.0;
+    for (const double b : below) {
+      const auto lo = std::lower_bound(above.begin(), above.end(), b);
+      const auto hi = std::upper_bound(lo, above.end(), b);
+      brighter += static_cast<double>(lo - above.begin()) + 0.5 * static_cast<double>(hi - lo);
+    }
+    const auto n = static_cast<double>(below.size());
+    const double auc = brighter / (n * n);
+    return auc > 0.5 + std::max(0.05, 3.0 * std::sqrt(1.0 / (2.0 * n)));
+  };
+  // A tool is a ridge: beside it, at its surface's depth, is fluid. A tissue surface goes on
+  // sideways at about its depth (a layer of the retina, the lens' capsule, the corneal
+  // endothelium), however its patch in total shadow is cut. Looked for at 1.5 r plus the lateral
+  // resolution to either side, across the set's principal direction, within ±(that offset ·
+  // tan 30° + 2 samples) of each A-scan's surface depth: the mean of those windows, aligned on
+  // the surfaces, shows a layer as a peak, while the noise (however bright the display makes
+  // it) averages flat. A set is tissue when every side in the grid has a peak a third of the
+  // set's own mean amplitude above the profile's median.
+  const double pa = volume.spacing(g.lateral[0]), pb = volume.spacing(g.lateral[1]);
+  const auto layer_beside = [&](const std::vector<std::array<std::int64_t, 2>>& set) {
+    if (set.size() < 3) return false;
+    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+    double own = 0.0;
+    for (const auto& [ia, ib] : set) {
+      mean += Eigen::Vector2d(static_cast<double>(ia) * pa, static_cast<double>(ib) * pb);
+      own += map.at(ia, ib).amplitude;
+    }
+    mean /= static_cast<double>(set.size());
+    own /= static_cast<double>(set.size());
+    Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+    for (const auto& [ia, ib] : set) {
+      const Eigen::Vector2d d =
+          Eigen::Vector2d(static_cast<double>(ia) * pa, static_cast<double>(ib) * pb) - mean;
+      cov += d * d.transpose();
+    }
+    const Eigen::Vector2d across =
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(cov).eigenvectors().col(0);
+    const double offset = 1.5 * options.shaft_radius + options.lateral_resolution;
+    const std::int64_t da = std::llround(offset * across.x() / pa);
+    const std::int64_t db = std::llround(offset * across.y() / pb);
+    if (da == 0 && db == 0) return false;
+    const double reach = std::hypot(static_cast<double>(da) * pa, static_cast<double>(db) * pb);
+    const std::int64_t tolerance =
+        static_cast<std::int64_t>(std::ceil(reach * std::tan(std::numbers::pi / 6.0) / g.dd)) + 2;
+    const auto width = static_cast<std::size_t>(2 * tolerance + 1);
+    std::vector<double> sum, profile;
+    std::vector<int> count;
+    int sides = 0;
+    for (const std::int64_t sign : {-1, 1}) {
+      sum.assign(width, 0.0);
+      count.assign(width, 0);
+      for (const auto& [ia, ib] : set) {
+        const std::int64_t a = ia + sign * da, b = ib + sign * db;
+        if (a < 0 || b < 0 || a >= g.na || b >= g.nb) continue;
+        const std::int64_t k = std::llround(map.at(ia, ib).k);
+        const T* column = voxels + a * g.sa + b * g.sb;
+        for (std::int64_t d = std::max(-tolerance, -k); d <= tolerance && k + d < g.nd; ++d) {
+          sum[static_cast<std::size_t>(d + tolerance)] +=
+              static_cast<double>(column[(k + d) * g.sd]);
+          ++count[static_cast<std::size_t>(d + tolerance)];
+        }
+      }
+      profile.clear();
+      for (std::size_t d = 0; d < width; ++d) {
+        if (count[d] >= 3) profile.push_back(sum[d] / count[d]);
+      }
+      if (profile.size() < 3) continue;
+      ++sides;
+      const double peak = *std::max_element(profile.begin(), profile.end());
+      const double base = Quantile(&profile, 0.5);
+      if (peak - base < (own - base) / 3.0) return false;
+    }
+    return sides > 0;
+  };
+  const auto members = ToolComponent(
+      map, max_step, 2, levels.threshold, [&](const std::vector<std::array<std::int64_t, 2>>& set) {
+        return narrow(set) && !lit_beneath(set) && !layer_beside(set);
+      });
   if (members.size() < 5) {
     out.status = ToolLocalizationStatus::kNoTool;
     out.message = "no connected specular surface in total shadow beneath (threshold " +

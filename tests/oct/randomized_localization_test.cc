@@ -247,10 +247,10 @@ TEST(RandomizedLocalizationSweep, AcceptanceSet) { Sweep(300, 200, 100'000, {}, 
 // regression fails here); the acceptance bars are the acceptance set's, which it does not meet
 // yet (see the README's "Perception on randomized scans").
 TEST(RandomizedLocalization, SeededSubset) {
-  // Measured: 52.5 % detected (21 of 40), tip RMS 523 µm (one near-vertical shaft, too faint to
-  // show, with a tissue patch taken for it: 2.2 mm), axis RMS 23.1°, all 20 tool-free volumes
-  // clean; one volume less each.
-  constexpr Bars kToday = {0.50, 550 * kUm, 25 * kDeg, 0.95};
+  // Measured: 77.5 % detected (31 of 40), tip RMS 258 µm (steep shafts whose deeper part is too
+  // faint to show, their tip put up to 1.2 mm short along the axis), axis RMS 0.93°, all 20
+  // tool-free volumes clean; one volume less each (tip and axis: a little above the figure).
+  constexpr Bars kToday = {0.75, 280 * kUm, 1.0 * kDeg, 0.95};
   Sweep(40, 20, 1, {.max_voxels = 4'000'000}, kToday);
 }
 
@@ -277,6 +277,35 @@ TEST(RandomizedLocalization, InventsNoTipWhereTheScanShowsNone) {
         test::SampleScanConditions(seed, EyeKind::kAnterior, ToolMode::kNoTool, limits);
     const Outcome o = LocalizeRandomized(c);
     EXPECT_FALSE(o.false_tool) << o.line;
+  }
+}
+
+// Seeded volumes of the acceptance set's size (6 M voxels) on which a tissue surface in total
+// shadow had passed for a tool, each tool-free by construction: the retina's deeper layers
+// (100006, 700003) and, in the anterior segment, patches of the lens' capsule and the corneal
+// endothelium (100043, 100079, 100193, 700063, 700081, 700083). A tissue has tissue beneath it
+// (metal is opaque: 700003 is told by that alone) and goes on sideways at its depth (a tool is a
+// ridge with fluid beside it: the first five are told by that alone).
+TEST(RandomizedLocalization, TakesNoTissueSurfaceForATool) {
+  for (const std::uint64_t seed :
+       {100006, 100043, 100079, 100193, 700063, 700003, 700081, 700083}) {
+    const EyeKind kind = seed % 2 ? EyeKind::kAnterior : EyeKind::kPosterior;
+    const Outcome o = LocalizeRandomized(test::SampleScanConditions(seed, kind, ToolMode::kNoTool));
+    EXPECT_FALSE(o.false_tool) << o.line;
+  }
+}
+
+// Seeded tool volumes whose shaft had been lost because the samples beneath it counted as lit:
+// displays that show the noise well above black (offset, gamma) put it above a fifth of the way
+// from the background to the threshold, so no A-scan under the shaft was in total shadow. The
+// noise' own 97th percentile is the least a lit sample must reach.
+TEST(RandomizedLocalization, FindsTheShaftOnDisplaysThatShowTheNoiseBright) {
+  for (const std::uint64_t seed : {700013, 700022, 700059}) {
+    const EyeKind kind = seed % 2 ? EyeKind::kAnterior : EyeKind::kPosterior;
+    const ScanConditions c = test::SampleScanConditions(seed, kind, ToolMode::kTool);
+    ASSERT_GE(test::ShaftInView(c.tool, c.field_of_view).length, kMinShaftInView) << seed;
+    const Outcome o = LocalizeRandomized(c);
+    EXPECT_TRUE(o.detected) << o.line;
   }
 }
 
