@@ -881,22 +881,15 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
   const double pa = volume.spacing(g.lateral[0]), pb = volume.spacing(g.lateral[1]);
   const auto layer_beside = [&](const std::vector<std::array<std::int64_t, 2>>& set) {
     if (set.size() < 3) return false;
-    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+    std::vector<Eigen::Vector3d> lateral;
     double own = 0.0;
     for (const auto& [ia, ib] : set) {
-      mean += Eigen::Vector2d(static_cast<double>(ia) * pa, static_cast<double>(ib) * pb);
+      lateral.emplace_back(static_cast<double>(ia) * pa, static_cast<double>(ib) * pb, 0.0);
       own += map.at(ia, ib).amplitude;
     }
-    mean /= static_cast<double>(set.size());
     own /= static_cast<double>(set.size());
-    Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
-    for (const auto& [ia, ib] : set) {
-      const Eigen::Vector2d d =
-          Eigen::Vector2d(static_cast<double>(ia) * pa, static_cast<double>(ib) * pb) - mean;
-      cov += d * d.transpose();
-    }
-    const Eigen::Vector2d across =
-        Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(cov).eigenvectors().col(0);
+    const Eigen::Vector3d along = FitLineByPca(lateral).direction_M;
+    const Eigen::Vector2d across(-along.y(), along.x());
     const double offset = 1.5 * options.shaft_radius + options.lateral_resolution;
     const std::int64_t da = std::llround(offset * across.x() / pa);
     const std::int64_t db = std::llround(offset * across.y() / pb);
