@@ -40,6 +40,28 @@ void BM_LocalizeTool(benchmark::State& state) {
 }
 BENCHMARK(BM_LocalizeTool)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
 
+// The same eye without a tool: every way of finding one is tried and fails (the surface above
+// the threshold, grown to the low threshold, and the shaft's shadow), the localizer's longest
+// path.
+void BM_LocalizeToolFree(benchmark::State& state) {
+  const Phantom& phantom = bench::BenchEye(EyeKind::kPosterior, kSeed, false, false);
+  ToolLocalizationOptions options;
+  options.shaft_radius = 0.15e-3;
+  ToolLocalization result;
+  for (auto _ : state) {
+    result = LocalizeTool(phantom.volume, options);
+    benchmark::DoNotOptimize(result);
+  }
+  if (result.status == ToolLocalizationStatus::kOk ||
+      result.status == ToolLocalizationStatus::kTipNotVisible) {
+    state.SkipWithError(("a tool found in a tool-free scan: " + result.message).c_str());
+    return;
+  }
+  state.SetBytesProcessed(static_cast<std::int64_t>(state.iterations()) *
+                          static_cast<std::int64_t>(phantom.volume.byte_count()));
+}
+BENCHMARK(BM_LocalizeToolFree)->Unit(benchmark::kMillisecond)->UseRealTime()->MinTime(2.0);
+
 }  // namespace
 }  // namespace sclera
 

@@ -27,6 +27,9 @@ using internal::SurfaceSample;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // Least angle below horizontal at which a shaft is taken to descend toward its tip [rad].
 constexpr double kDescendingAngle = 5.0 * std::numbers::pi / 180.0;
+// How far above the median of a matched filter's search, in robust deviations, the shaft's
+// return summed along the cylinder must stand.
+constexpr double kShadowSignificance = 8.0;
 
 // The volume's axes as the localizer walks them: A-scans along `depth` (toward +z_M, deeper),
 // over the lateral grid (a, b).
@@ -101,9 +104,10 @@ double Quantile(std::vector<double>* values, double q) {
   return (*values)[static_cast<std::size_t>(k)];
 }
 
-// The `q` percentile of the noise among `samples`, whole A-scans of g.nd samples each: the
+// The `qs` percentiles of the noise among `samples`, whole A-scans of g.nd samples each: the
 // samples of the blocks of 40 µm (at least 8 samples) whose medians are in the lowest fifth.
-double NoisePercentile(const std::vector<double>& samples, const Grid& g, double q) {
+std::vector<double> NoiseQuantiles(const std::vector<double>& samples, const Grid& g,
+                                   const std::vector<double>& qs) {
   const auto block =
       static_cast<std::size_t>(std::max<std::int64_t>(8, std::llround(40e-6 / g.dd)));
   const auto nd = static_cast<std::size_t>(g.nd);
@@ -117,7 +121,7 @@ double NoisePercentile(const std::vector<double>& samples, const Grid& g, double
       medians.push_back(Quantile(&scratch, 0.5));
     }
   }
-  if (medians.empty()) return kNaN;
+  if (medians.empty()) return std::vector<double>(qs.size(), kNaN);
   scratch = medians;
   const double darkest = Quantile(&scratch, 0.2);
   std::vector<double> noise;
@@ -126,12 +130,29 @@ double NoisePercentile(const std::vector<double>& samples, const Grid& g, double
     noise.insert(noise.end(), samples.begin() + static_cast<std::ptrdiff_t>(begins[i]),
                  samples.begin() + static_cast<std::ptrdiff_t>(begins[i] + block));
   }
-  return Quantile(&noise, q);
+  std::vector<double> out;
+  for (const double q : qs) out.push_back(Quantile(&noise, q));
+  return out;
 }
 
+// The noise's median and the spread from it to its 84th percentile (one standard deviation of
+// a Gaussian), in voxel units.
+struct NoiseLevels {
+  double median = kNaN, spread = kNaN;
+};
+
+// What a scan's levels are made of, measured once per volume: the background (the samples'
+// 25th percentile), the bright level (the 99th percentile of the A-scans' maxima) and the
+// noise's own quantiles.
+struct ScanStatistics {
+  double background = kNaN, bright = kNaN;
+  NoiseLevels noise;
+  double noise_high = kNaN;  // the noise's 97th percentile
+};
+
 template <typename T>
-SpecularLevels MeasureLevels(const Volume& volume, const Grid& g,
-                             const ToolLocalizationOptions& options) {
+ScanStatistics MeasureScan(const Volume& volume) {
+  const Grid g = MakeGrid(volume);
   // The statistics of 32 rows or more, spread over the grid: about a million voxels for the
   // background (whole A-scans), all their A-scans' maxima for the bright level.
   const std::int64_t row_step = std::max<std::int64_t>(1, g.nb / 32);
@@ -155,16 +176,26 @@ SpecularLevels MeasureLevels(const Volume& volume, const Grid& g,
         }
       },
       row_step);
-  const double noise_high = NoisePercentile(sample, g, 0.97);  // before Quantile reorders it
-  SpecularLevels levels =
-      internal::MakeSpecularLevels<T>(Quantile(&sample, 0.25), Quantile(&maxima, 0.99),
-                                      options.threshold_fraction, options.low_threshold_fraction);
+  ScanStatistics stats;
+  // Before Quantile reorders the sample.
+  const std::vector<double> noise_q = NoiseQuantiles(sample, g, {0.5, 0.84, 0.97});
+  stats.noise = {noise_q[0], noise_q[1] - noise_q[0]};
+  stats.noise_high = noise_q[2];
+  stats.background = Quantile(&sample, 0.25);
+  stats.bright = Quantile(&maxima, 0.99);
+  return stats;
+}
+
+template <typename T>
+SpecularLevels LevelsFor(const ScanStatistics& stats, const ToolLocalizationOptions& options) {
+  SpecularLevels levels = internal::MakeSpecularLevels<T>(
+      stats.background, stats.bright, options.threshold_fraction, options.low_threshold_fraction);
   // A sample beneath a surface is lit only where the noise seldom reaches: at least the 97th
   // percentile of the noise itself, whatever the display does to it (its range, gamma, offset
   // and black level). The noise is what the darkest fifth of the sampled A-scans' 40 µm blocks
   // hold (fluid, shadows, beyond the tissue); a fifth of the way from the background to the
   // threshold lies within the noise's own spread on a display that does not clip it at black.
-  levels.lit = std::max(levels.lit, std::min(noise_high, levels.threshold));
+  levels.lit = std::max(levels.lit, std::min(stats.noise_high, levels.threshold));
   return levels;
 }
 
@@ -201,6 +232,36 @@ SurfaceMap MapSurfaces(const Volume& volume, const Grid& g, const SpecularLevels
   return map;
 }
 
+// Grows the 8-connected set of lateral grid indices from (ia, ib) over the neighbours within the
+// na × nb grid, not yet labelled, that `joins(from_a, from_b, a, b)` admits, labelling them `id`
+// (label is na × nb, a fastest; −1 unlabelled); the set into *members (cleared first).
+template <typename Joins>
+void Grow8(std::int64_t na, std::int64_t nb, std::int64_t ia, std::int64_t ib, int id,
+           std::vector<int>* label, const Joins& joins,
+           std::vector<std::array<std::int64_t, 2>>* members,
+           std::vector<std::array<std::int64_t, 2>>* stack) {
+  const auto index = [&](std::int64_t a, std::int64_t b) {
+    return static_cast<std::size_t>(a + na * b);
+  };
+  members->clear();
+  stack->assign(1, {ia, ib});
+  (*label)[index(ia, ib)] = id;
+  while (!stack->empty()) {
+    const auto [ca, cb] = stack->back();
+    stack->pop_back();
+    members->push_back({ca, cb});
+    for (std::int64_t db = -1; db <= 1; ++db) {
+      for (std::int64_t da = -1; da <= 1; ++da) {
+        const std::int64_t a = ca + da, b = cb + db;
+        if (a < 0 || b < 0 || a >= na || b >= nb || (*label)[index(a, b)] >= 0) continue;
+        if (!joins(ca, cb, a, b)) continue;
+        (*label)[index(a, b)] = id;
+        stack->push_back({a, b});
+      }
+    }
+  }
+}
+
 // The tool's A-scans: the largest 8-connected set of A-scans whose surface is in total shadow
 // (neighbours differing in depth by at most `max_step` samples), grown from a seed at least
 // `seed_level` bright (hysteresis: the grazing sides of the shaft and peaks that fall between
@@ -230,24 +291,12 @@ std::vector<std::array<std::int64_t, 2>> ToolComponent(const SurfaceMap& map, do
       if (label[index(ia, ib)] >= 0 || !core(ia, ib) || map.at(ia, ib).amplitude < seed_level) {
         continue;
       }
-      current.clear();
-      stack.assign(1, {ia, ib});
-      label[index(ia, ib)] = next;
-      while (!stack.empty()) {
-        const auto [ca, cb] = stack.back();
-        stack.pop_back();
-        current.push_back({ca, cb});
-        for (std::int64_t db = -1; db <= 1; ++db) {
-          for (std::int64_t da = -1; da <= 1; ++da) {
-            const std::int64_t na = ca + da, nb = cb + db;
-            if (!core(na, nb) || label[index(na, nb)] >= 0) continue;
-            if (std::abs(map.at(na, nb).k - map.at(ca, cb).k) > max_step) continue;
-            label[index(na, nb)] = next;
-            stack.push_back({na, nb});
-          }
-        }
-      }
-      ++next;
+      Grow8(
+          map.na, map.nb, ia, ib, next++, &label,
+          [&](std::int64_t ca, std::int64_t cb, std::int64_t a, std::int64_t b) {
+            return core(a, b) && std::abs(map.at(a, b).k - map.at(ca, cb).k) <= max_step;
+          },
+          &current, &stack);
       if (current.size() > best.size() && narrow(current)) best.swap(current);
     }
   }
@@ -805,11 +854,18 @@ TipBracket BracketTip(const Volume& volume, const Grid& g, const SurfaceMap& map
 }
 
 template <typename T>
-ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& options) {
+ToolLocalization TipAlong(const Volume& volume, const Grid& g, const SurfaceMap& map,
+                          const SpecularLevels& levels, const Cloud& cloud, ShaftFit shaft,
+                          int orientation, bool require_bracket, const std::string& note,
+                          ToolLocalization out, const ToolLocalizationOptions& options);
+
+template <typename T>
+ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& options,
+                          const ScanStatistics& stats) {
   ToolLocalization out;
   out.shaft_radius = options.shaft_radius;
   const Grid g = MakeGrid(volume);
-  const SpecularLevels levels = MeasureLevels<T>(volume, g, options);
+  const SpecularLevels levels = LevelsFor<T>(stats, options);
   out.threshold = levels.threshold;
   if (!(levels.bright > levels.background)) {
     out.status = ToolLocalizationStatus::kNoTool;
@@ -1084,19 +1140,18 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
   }
   int orientation = OrientTowardTip(on_shaft, on_shaft_at_boundary, shaft.cyl.c, shaft.cyl.a);
   std::string note;
+  bool both_ends_at_boundary = false;
   if (orientation == 0) {
     if (std::find(on_shaft_at_boundary.begin(), on_shaft_at_boundary.end(), true) !=
         on_shaft_at_boundary.end()) {
-      out.status = ToolLocalizationStatus::kTipNotVisible;
-      out.message = "the tool cloud touches the volume boundary at both ends";
-      out.z_M_tool = shaft.cyl.a.z() >= 0.0 ? shaft.cyl.a : Eigen::Vector3d(-shaft.cyl.a);
-      out.p_M_axis = shaft.cyl.c;
-      out.point_count = shaft.count;
-      return out;
+      // Both ends touch the boundary, or a shaft as wide as the field touches its sides all
+      // along: the tip is the end beyond which the beam is seen passing, if one end shows it.
+      both_ends_at_boundary = true;
+    } else {
+      // No end at the boundary: instruments reach into the eye from above, so the tip is deeper.
+      orientation = shaft.cyl.a.z() >= 0.0 ? +1 : -1;
+      note = "; no end at the boundary, axis oriented toward depth";
     }
-    // No end at the boundary: instruments reach into the eye from above, so the tip is deeper.
-    orientation = shaft.cyl.a.z() >= 0.0 ? +1 : -1;
-    note = "; no end at the boundary, axis oriented toward depth";
   }
   // Instruments reach the work from an incision above it (the pars plana, the limbus), so a
   // shaft that descends is deepest at its tip: where the cloud's one end at the boundary is the
@@ -1104,7 +1159,8 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
   // end, not at the boundary, is where the shaft comes into view: through the cornea, from
   // under the iris).
   const int toward_depth = shaft.cyl.a.z() >= 0.0 ? +1 : -1;
-  if (std::abs(shaft.cyl.a.z()) >= std::sin(kDescendingAngle) && orientation == -toward_depth) {
+  if (!both_ends_at_boundary && std::abs(shaft.cyl.a.z()) >= std::sin(kDescendingAngle) &&
+      orientation == -toward_depth) {
     out.status = ToolLocalizationStatus::kTipNotVisible;
     out.message =
         "the tool cloud reaches the volume boundary at its deeper end: the tip lies "
@@ -1114,6 +1170,61 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
     out.point_count = shaft.count;
     return out;
   }
+  if (both_ends_at_boundary) {
+    ToolLocalization ends[2] = {
+        TipAlong<T>(volume, g, map, levels, cloud, shaft, +1, true, note, out, options),
+        TipAlong<T>(volume, g, map, levels, cloud, shaft, -1, true, note, out, options)};
+    // A tip found so near a side that its end face would cross it may be where the shaft
+    // leaves the field: only an end face wholly inside the lateral grid counts.
+    const auto inside = [&](const ToolLocalization& r) {
+      if (r.status != ToolLocalizationStatus::kOk) return false;
+      const Eigen::Vector3d tip = volume.MToIndex(r.p_M_tip);
+      for (int i = 0; i < 2; ++i) {
+        const int axis = g.lateral[static_cast<std::size_t>(i)];
+        const Eigen::Vector3d step = volume.directions().col(axis).normalized();
+        const double along = r.z_M_tool.dot(step);
+        const double extent = options.shaft_radius * std::sqrt(std::max(0.0, 1.0 - along * along)) /
+                              volume.spacing(axis);
+        if (tip[axis] - extent < 0.0 ||
+            tip[axis] + extent > static_cast<double>(volume.size(axis) - 1)) {
+          return false;
+        }
+      }
+      return true;
+    };
+    const bool plus = inside(ends[0]);
+    const bool minus = inside(ends[1]);
+    if (plus != minus) {
+      ToolLocalization found = std::move(ends[plus ? 0 : 1]);
+      found.message +=
+          "; both ends of the cloud at the boundary, the tip where the beam is seen "
+          "passing beyond one";
+      return found;
+    }
+    out.status = ToolLocalizationStatus::kTipNotVisible;
+    out.message = "the tool cloud touches the volume boundary at both ends";
+    out.z_M_tool = shaft.cyl.a.z() >= 0.0 ? shaft.cyl.a : Eigen::Vector3d(-shaft.cyl.a);
+    out.p_M_axis = shaft.cyl.c;
+    out.point_count = shaft.count;
+    return out;
+  }
+  return TipAlong<T>(volume, g, map, levels, cloud, shaft, orientation, false, note, out, options);
+}
+
+// The tip along the fitted shaft oriented by `orientation` (±1): the cumulative percentage
+// over the points near the end, checked by the A-scans' bracket (`require_bracket`: only a
+// bracket, the beam seen passing beyond the end, makes the tip).
+template <typename T>
+ToolLocalization TipAlong(const Volume& volume, const Grid& g, const SurfaceMap& map,
+                          const SpecularLevels& levels, const Cloud& cloud, ShaftFit shaft,
+                          int orientation, bool require_bracket, const std::string& note,
+                          ToolLocalization out, const ToolLocalizationOptions& options) {
+  const auto fail = [&](const ShaftFit& fit) {
+    out.status = fit.status;
+    out.message = fit.message;
+    out.point_count = fit.count;
+    return out;
+  };
   shaft.cyl.a *= orientation;
 
   const Eigen::Vector3d beam = volume.directions().col(g.depth).normalized();
@@ -1173,7 +1284,7 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
   }
   out.z_M_tool = shaft.cyl.a;
   out.p_M_axis = shaft.cyl.c;
-  if (!bracket.valid && (shaft.cyl.a.z() > 0.0 || !std::isfinite(end))) {
+  if (!bracket.valid && (require_bracket || shaft.cyl.a.z() > 0.0 || !std::isfinite(end))) {
     // Nothing beyond the cloud's end shows the beam passing where the shaft would continue:
     // the shaft may go on hidden (under the iris, or over fluid to the bottom of the range).
     out.status = ToolLocalizationStatus::kTipNotVisible;
@@ -1195,6 +1306,584 @@ ToolLocalization Localize(const Volume& volume, const ToolLocalizationOptions& o
   out.rms_residual = shaft.rms;
   out.message = std::to_string(shaft.count) + " of " + std::to_string(cloud.p_M.size()) +
                 " points fitted, rms " + std::to_string(shaft.rms * 1e6) + " µm" + note + tip_note;
+  return out;
+}
+
+// Running maximum (`max`) or minimum of in[i·stride], i = 0 … n − 1, over the windows [i − h,
+// i + h] clipped to the range, into out (the same layout; not aliasing in).
+void RunningExtreme(const double* in, double* out, std::int64_t n, std::ptrdiff_t stride,
+                    std::int64_t h, bool max, std::vector<std::int64_t>* queue) {
+  const auto better = [&](double x, double y) { return max ? x >= y : x <= y; };
+  queue->clear();
+  std::size_t front = 0;
+  std::int64_t next = 0;
+  for (std::int64_t c = 0; c < n; ++c) {
+    const std::int64_t hi = std::min(n - 1, c + h);
+    for (; next <= hi; ++next) {
+      while (queue->size() > front && better(in[next * stride], in[queue->back() * stride])) {
+        queue->pop_back();
+      }
+      queue->push_back(next);
+    }
+    while ((*queue)[front] < c - h) ++front;
+    out[c * stride] = in[(*queue)[front] * stride];
+  }
+}
+
+// The shaft seen by its shadow. A metal shaft is opaque: the A-scans that meet it show nothing
+// beneath it, while those beside it show the tissue — a hole in the map of how much of each
+// A-scan is lit, as wide as the shaft (a vertical beam projects a cylinder of radius r onto a strip
+// 2r wide, whatever its elevation). Where the specular return is too faint to stand out in any one
+// A-scan (it falls as cos³ of the elevation: −35 dB at 75°), it still adds up along the
+// cylinder: the matched filter over the strip's A-scans, for each slope and depth of the axis,
+// sums their samples where the cylinder of radius r would put its surface. The tip is where the
+// strip ends: a beam meets the shaft if and only if it enters the cylinder at s ≤ s_tip.
+template <typename T>
+ToolLocalization LocalizeFromShadow(const Volume& volume, const ToolLocalizationOptions& options,
+                                    const ScanStatistics& stats) {
+  ToolLocalization out;
+  out.shaft_radius = options.shaft_radius;
+  const Grid g = MakeGrid(volume);
+  const NoiseLevels& noise = stats.noise;
+  const SpecularLevels levels = LevelsFor<T>(stats, options);
+  out.threshold = levels.threshold;
+  out.status = ToolLocalizationStatus::kNoTool;
+  const double r = options.shaft_radius;
+  const std::int64_t na = g.na, nb = g.nb, nd = g.nd;
+  const double pa = volume.spacing(g.lateral[0]), pb = volume.spacing(g.lateral[1]);
+  const Eigen::Vector3d beam = volume.directions().col(g.depth).normalized();
+  const T* voxels = volume.voxels<T>().data();
+  const auto column_of = [&](std::int64_t ia, std::int64_t ib) {
+    return voxels + ia * g.sa + ib * g.sb;
+  };
+  const auto index = [&](std::int64_t ia, std::int64_t ib) {
+    return static_cast<std::size_t>(ia + na * ib);
+  };
+
+  // Tissue is where the window of ±20 µm about a sample is more than half lit (a thin specular
+  // peak is not; a tissue's speckle is): the deepest such sample of an A-scan, −1 where none.
+  // Asked of the few A-scans at the strip.
+  const std::int64_t w = std::max<std::int64_t>(2, std::llround(20e-6 / g.dd));
+  const auto deepest_tissue = [&](std::int64_t ia, std::int64_t ib) {
+    const T* col = column_of(ia, ib);
+    const auto is_lit = [&](std::int64_t k) {
+      return k >= 0 && k<nd&& static_cast<double>(col[k * g.sd])> levels.lit;
+    };
+    std::int64_t lit = 0;
+    for (std::int64_t k = 0; k <= std::min(nd - 1, w); ++k) lit += is_lit(k);
+    double deepest = -1.0;
+    for (std::int64_t k = 0; k < nd; ++k) {
+      // lit = lit samples in [k − w, k + w].
+      if (2 * lit > 2 * w + 1) deepest = static_cast<double>(k);
+      lit += is_lit(k + w + 1) - is_lit(k - w);
+    }
+    return deepest;
+  };
+  // How many samples of each A-scan are lit, in one pass over the volume: a tissue's speckle
+  // mostly is, the noise in 3 % of the samples wherever they lie.
+  const double lit_level = levels.lit;
+  std::vector<double> lit_length(static_cast<std::size_t>(na * nb), 0.0);
+  ForEachRow<T>(volume, g, [&](std::int64_t ib, const T* base, std::ptrdiff_t column_stride) {
+    for (std::int64_t ia = 0; ia < na; ++ia) {
+      const T* a = base + ia * column_stride;
+      std::int64_t count = 0;
+      for (std::int64_t k = 0; k < nd; ++k) count += static_cast<double>(a[k]) > lit_level;
+      lit_length[index(ia, ib)] = static_cast<double>(count);
+    }
+  });
+
+  // Holes no wider than the shaft with its blur: the closing of the map of lit lengths (a
+  // running maximum, then a minimum, over a rectangle of half-sides r plus the blur and a pixel)
+  // lies well above the map there. The lit length, not the deepest tissue: where a faint
+  // tissue ends (the lens' cortex) varies by millimetres from one A-scan to the next, how much
+  // of it is lit far less. A lone A-scan lit long (a speckle run) would raise the closing about
+  // it: a 3×3 median first.
+  std::vector<double> feature = lit_length;
+  {
+    std::vector<double> filtered(lit_length.size()), window;
+    for (std::int64_t ib = 0; ib < nb; ++ib) {
+      for (std::int64_t ia = 0; ia < na; ++ia) {
+        window.clear();
+        for (std::int64_t db = -1; db <= 1; ++db) {
+          for (std::int64_t da = -1; da <= 1; ++da) {
+            const std::int64_t a = ia + da, b = ib + db;
+            if (a >= 0 && b >= 0 && a < na && b < nb) window.push_back(feature[index(a, b)]);
+          }
+        }
+        filtered[index(ia, ib)] = Quantile(&window, 0.5);
+      }
+    }
+    feature.swap(filtered);
+  }
+  const double reach = r + options.lateral_resolution + std::max(pa, pb);
+  const std::int64_t ha = std::max<std::int64_t>(1, std::llround(reach / pa));
+  const std::int64_t hb = std::max<std::int64_t>(1, std::llround(reach / pb));
+  std::vector<double> t1(lit_length.size()), t2(lit_length.size());
+  std::vector<std::int64_t> queue;
+  for (std::int64_t ib = 0; ib < nb; ++ib) {
+    RunningExtreme(&feature[index(0, ib)], &t1[index(0, ib)], na, 1, ha, true, &queue);
+  }
+  for (std::int64_t ia = 0; ia < na; ++ia) {
+    RunningExtreme(&t1[index(ia, 0)], &t2[index(ia, 0)], nb, na, hb, true, &queue);
+  }
+  for (std::int64_t ib = 0; ib < nb; ++ib) {
+    RunningExtreme(&t2[index(0, ib)], &t1[index(0, ib)], na, 1, ha, false, &queue);
+  }
+  for (std::int64_t ia = 0; ia < na; ++ia) {
+    RunningExtreme(&t1[index(ia, 0)], &t2[index(ia, 0)], nb, na, hb, false, &queue);
+  }
+  // How much less lit than the closing an A-scan is by chance (with the speckle and the
+  // attenuation): a hole lies at least 100 µm and six robust deviations of that below it.
+  double margin = std::max(4.0, 100e-6 / g.dd);
+  {
+    std::vector<double> d(lit_length.size());
+    for (std::size_t i = 0; i < lit_length.size(); ++i) d[i] = t2[i] - feature[i];
+    const double q25 = Quantile(&d, 0.25), q50 = Quantile(&d, 0.5);
+    margin = std::max(margin, q50 + 6.0 * (q50 - q25) / 0.674);
+  }
+  std::vector<char> hole(lit_length.size());
+  for (std::size_t i = 0; i < lit_length.size(); ++i) hole[i] = t2[i] - feature[i] >= margin;
+
+  const auto lateral_M = [&](std::int64_t ia, std::int64_t ib) {
+    return volume.IndexToM(VolumeIndex(g, static_cast<double>(ia), static_cast<double>(ib), 0.0));
+  };
+  // The holes' 8-connected components; the largest shaped as the strip is the shaft's.
+  std::vector<int> label(lit_length.size(), -1);
+  std::vector<std::array<std::int64_t, 2>> best, current, stack;
+  LineFit best_line;
+  int next = 0;
+  for (std::int64_t ib = 0; ib < nb; ++ib) {
+    for (std::int64_t ia = 0; ia < na; ++ia) {
+      if (!hole[index(ia, ib)] || label[index(ia, ib)] >= 0) continue;
+      Grow8(
+          na, nb, ia, ib, next++, &label,
+          [&](std::int64_t, std::int64_t, std::int64_t a, std::int64_t b) {
+            return hole[index(a, b)] != 0;
+          },
+          &current, &stack);
+      if (current.size() < 10 || current.size() <= best.size()) continue;
+      std::vector<Eigen::Vector3d> p;
+      for (const auto& [a, b] : current) p.push_back(lateral_M(a, b));
+      const LineFit line = FitLineByPca(p);
+      const double across = std::sqrt(line.variances[1]);
+      // A strip 2r wide spreads 2r/√12 across its direction; its edges are blurred by the lateral
+      // resolution and cut at the field's sides and the tip.
+      const double strip = 2.0 * r / std::sqrt(12.0);
+      const bool shaped = across >= 0.6 * strip && across <= 1.3 * strip + std::max(pa, pb);
+      if (!shaped) continue;
+      best.swap(current);
+      best_line = line;
+    }
+  }
+  if (best.size() < 10) {
+    out.message = "no shadow shaped as the shaft";
+    return out;
+  }
+  // The strip's frame: u along it, v across, both ⊥ the beam; the origin at its centroid.
+  Eigen::Vector3d e_u = best_line.direction_M - best_line.direction_M.dot(beam) * beam;
+  if (e_u.norm() < 1e-9) {
+    out.message = "shadow strip along the beam";
+    return out;
+  }
+  e_u.normalize();
+  // The strip's direction and centre line: the band 2r wide that holds the most of its
+  // A-scans (a short strip cut by the field's corner misleads its principal direction by
+  // degrees; its straight edges 2r apart do not), over directions 0.2° apart within 30° of
+  // the principal one, centres a quarter pixel apart.
+  Eigen::Vector3d e_v = beam.cross(e_u);
+  Eigen::Vector3d origin = best_line.p_M_centroid;
+  {
+    std::vector<Eigen::Vector3d> w0;
+    for (const auto& [ia, ib] : best) w0.push_back(lateral_M(ia, ib) - origin);
+    const double step = 0.25 * std::min(pa, pb);
+    const auto bins =
+        static_cast<std::int64_t>(std::ceil(
+            2.0 * (3.0 * r + 2.0 * std::max(pa, pb) + std::sqrt(best_line.variances[0]) * 4.0) /
+            step)) +
+        1;
+    const std::int64_t band = std::max<std::int64_t>(1, std::llround(2.0 * r / step));
+    std::vector<int> histogram;
+    int best_count = -1;
+    double best_angle = 0.0, best_v = 0.0;
+    for (double angle = -30.0; angle <= 30.0; angle += 0.2) {
+      const double phi = angle * std::numbers::pi / 180.0;
+      const Eigen::Vector3d n = std::cos(phi) * e_v - std::sin(phi) * e_u;
+      histogram.assign(static_cast<std::size_t>(bins), 0);
+      for (const Eigen::Vector3d& q : w0) {
+        const std::int64_t j = std::llround(q.dot(n) / step) + bins / 2;
+        if (j >= 0 && j < bins) ++histogram[static_cast<std::size_t>(j)];
+      }
+      int in_band = 0;
+      for (std::int64_t j = 0; j < std::min(band, bins); ++j)
+        in_band += histogram[static_cast<std::size_t>(j)];
+      for (std::int64_t j = band; j <= bins; ++j) {
+        if (in_band > best_count) {
+          best_count = in_band;
+          best_angle = phi;
+          best_v = (static_cast<double>(j - bins / 2) - 0.5 * static_cast<double>(band + 1)) * step;
+        }
+        if (j == bins) break;
+        in_band +=
+            histogram[static_cast<std::size_t>(j)] - histogram[static_cast<std::size_t>(j - band)];
+      }
+    }
+    const Eigen::Vector3d n = std::cos(best_angle) * e_v - std::sin(best_angle) * e_u;
+    e_u = beam.cross(n).normalized() * -1.0;
+    if (e_u.dot(best_line.direction_M) < 0.0) e_u = -e_u;
+    e_v = beam.cross(e_u);
+    origin += best_v * n;
+    // Put the origin on the line nearest the strip's centroid.
+    origin -= (origin - best_line.p_M_centroid).dot(e_u) * e_u;
+  }
+  struct Scan {
+    std::int64_t ia, ib;
+    double u, v, d0;       // lateral coordinates and the depth of sample 0 along the beam [m]
+    std::int64_t first;    // the first sample the shaft may lie at (beneath the A-scan's tissue)
+    std::int64_t ceiling;  // and the one it lies above (the tissue it shadows, seen beside it)
+  };
+  // The shallowest tissue beside the strip at least `from` deep: what the shaft shadows, so
+  // the shaft lies above it. The first sample at or after `from` whose ±w window is more than
+  // half lit, in the A-scans at r plus the blur and a pixel and a half to either side; nd where
+  // neither shows one.
+  const double side = r + options.lateral_resolution + 1.5 * std::max(pa, pb);
+  const auto shadowed_top = [&](const Eigen::Vector3d& p_M, std::int64_t from) {
+    std::int64_t top = nd;
+    for (const double sign : {-1.0, 1.0}) {
+      const Eigen::Vector3d q = volume.MToIndex(p_M + sign * side * e_v);
+      const std::int64_t a = std::llround(q[g.lateral[0]]), b = std::llround(q[g.lateral[1]]);
+      if (a < 0 || b < 0 || a >= na || b >= nb || hole[index(a, b)]) continue;
+      const T* col = column_of(a, b);
+      const auto is_lit = [&](std::int64_t k) {
+        return k >= 0 && k<nd&& static_cast<double>(col[k * g.sd])> levels.lit;
+      };
+      std::int64_t lit = 0;
+      for (std::int64_t k = from - w; k <= from + w; ++k) lit += is_lit(k);
+      for (std::int64_t k = std::max<std::int64_t>(0, from); k < top; ++k) {
+        if (2 * lit > 2 * w + 1) {
+          top = k;
+          break;
+        }
+        lit += is_lit(k + w + 1) - is_lit(k - w);
+      }
+    }
+    return top;
+  };
+  std::vector<Scan> strip_scans;
+  double u_min = std::numeric_limits<double>::infinity(), u_max = -u_min;
+  for (const auto& [ia, ib] : best) {
+    const Eigen::Vector3d w0 = lateral_M(ia, ib) - origin;
+    const double u = w0.dot(e_u);
+    u_min = std::min(u_min, u);
+    u_max = std::max(u_max, u);
+  }
+  for (const auto& [ia, ib] : best) {
+    const Eigen::Vector3d w0 = lateral_M(ia, ib) - origin;
+    const double u = w0.dot(e_u), v = w0.dot(e_v);
+    if (std::abs(v) > 0.9 * r) continue;
+    const std::int64_t first =
+        std::max<std::int64_t>(0, static_cast<std::int64_t>(deepest_tissue(ia, ib)) + w + 1);
+    strip_scans.push_back(
+        {ia, ib, u, v, w0.dot(beam), first, shadowed_top(lateral_M(ia, ib), first)});
+  }
+  // Longer than wide, or its direction is not the strip's but any (a patch of a narrow field).
+  if (u_max - u_min < 3.0 * r) {
+    out.message = "the shadow is " + std::to_string((u_max - u_min) * 1e3) +
+                  " mm long, not longer than the shaft is wide";
+    return out;
+  }
+  if (strip_scans.size() < 10) {
+    out.message = "the shadow strip holds " + std::to_string(strip_scans.size()) +
+                  " A-scans within 0.9 r of its centre line";
+    return out;
+  }
+  // The samples standardized by the noise (its median and spread), bounded so that no lone
+  // bright sample rules a sum.
+  const double spread = noise.spread > 0.0 ? noise.spread : 1.0;
+  const auto standard = [&](double x) {
+    return std::clamp((x - noise.median) / spread, -3.0, 5.0);
+  };
+  // Coarse: bins of about 10 µm (each its maximum less the mean of the bins two away: a thin
+  // return stands out, a uniform haze does not), over every slope to ±85° whose depth change
+  // along the strip differs by a bin, on at most 400 of its A-scans; the scores (sums over
+  // √count) of every slope and depth are the null against which the best must stand out.
+  const std::int64_t bin = std::max<std::int64_t>(1, std::llround(10e-6 / g.dd));
+  const std::int64_t nbins = (nd + bin - 1) / bin;
+  const std::size_t stride = std::max<std::size_t>(1, strip_scans.size() / 400);
+  std::vector<std::vector<float>> binned;
+  std::vector<const Scan*> coarse_scans;
+  for (std::size_t i = 0; i < strip_scans.size(); i += stride) {
+    const Scan& sc = strip_scans[i];
+    const T* col = column_of(sc.ia, sc.ib);
+    std::vector<float> top(static_cast<std::size_t>(nbins),
+                           std::numeric_limits<float>::quiet_NaN());
+    for (std::int64_t j = 0; j < nbins; ++j) {
+      double m = -std::numeric_limits<double>::infinity();
+      for (std::int64_t k = std::max(j * bin, sc.first); k < std::min(sc.ceiling, (j + 1) * bin);
+           ++k) {
+        m = std::max(m, standard(static_cast<double>(col[k * g.sd])));
+      }
+      if (std::isfinite(m)) top[static_cast<std::size_t>(j)] = static_cast<float>(m);
+    }
+    std::vector<float> contrast(top.size(), std::numeric_limits<float>::quiet_NaN());
+    for (std::int64_t j = 2; j + 2 < nbins; ++j) {
+      const float c = top[static_cast<std::size_t>(j)], lo = top[static_cast<std::size_t>(j - 2)],
+                  hi = top[static_cast<std::size_t>(j + 2)];
+      if (std::isnan(c) || std::isnan(hi)) continue;
+      contrast[static_cast<std::size_t>(j)] = std::isnan(lo) ? c - hi : c - 0.5f * (lo + hi);
+    }
+    binned.push_back(std::move(contrast));
+    coarse_scans.push_back(&sc);
+  }
+  const double length = std::max(u_max - u_min, static_cast<double>(bin) * g.dd);
+  const double t_max = std::tan(85.0 * std::numbers::pi / 180.0);
+  const double t_step = static_cast<double>(bin) * g.dd / length;
+  const auto hit_depth = [&](const Scan& sc, double t, double z0) {
+    // Depth along the beam, from the strip's origin, of the cylinder's top over the A-scan.
+    return z0 + sc.u * t - std::sqrt(std::max(0.0, r * r - sc.v * sc.v)) * std::sqrt(1.0 + t * t);
+  };
+  std::vector<double> all_scores;
+  double best_score = -std::numeric_limits<double>::infinity(), best_t = 0.0, best_z0 = 0.0;
+  std::vector<double> acc;
+  std::vector<int> cnt;
+  const std::int64_t span =
+      2 * nbins +
+      static_cast<std::int64_t>(std::ceil((length + 2.0 * r) * (t_max + 1.0) / (bin * g.dd)));
+  const std::int64_t min_count = 8;
+  for (double t = -t_max; t <= t_max; t += t_step) {
+    acc.assign(static_cast<std::size_t>(2 * span + 1), 0.0);
+    cnt.assign(acc.size(), 0);
+    for (std::size_t i = 0; i < coarse_scans.size(); ++i) {
+      const Scan& sc = *coarse_scans[i];
+      // Sample k lies at depth d0 + k·dd: bin j holds the surface when
+      // z0 = d0 + (j + ½)·bin·dd − hit_depth(z0 = 0).
+      const double offset = (hit_depth(sc, t, 0.0) - sc.d0) / (bin * g.dd);
+      const auto shift = static_cast<std::int64_t>(std::llround(offset));
+      const std::vector<float>& c = binned[i];
+      for (std::int64_t j = 0; j < nbins; ++j) {
+        const float value = c[static_cast<std::size_t>(j)];
+        if (std::isnan(value)) continue;
+        const std::int64_t z = j - shift + span;
+        if (z < 0 || z >= static_cast<std::int64_t>(acc.size())) continue;
+        acc[static_cast<std::size_t>(z)] += value;
+        ++cnt[static_cast<std::size_t>(z)];
+      }
+    }
+    for (std::size_t z = 0; z < acc.size(); ++z) {
+      if (cnt[z] < min_count) continue;
+      const double score = acc[z] / std::sqrt(static_cast<double>(cnt[z]));
+      all_scores.push_back(score);
+      if (score > best_score) {
+        best_score = score;
+        best_t = t;
+        best_z0 = (static_cast<double>(static_cast<std::int64_t>(z) - span) + 0.5) * bin * g.dd;
+      }
+    }
+  }
+  if (all_scores.size() < 10) {
+    out.message = "the shadow strip's A-scans leave no depth to search";
+    return out;
+  }
+  const double s50 = Quantile(&all_scores, 0.5), s84 = Quantile(&all_scores, 0.84);
+  const double significance = (best_score - s50) / std::max(1e-9, s84 - s50);
+  if (!(significance >= kShadowSignificance)) {
+    out.message =
+        "a shadow strip as wide as the shaft, but its return does not add up along any "
+        "cylinder (best " +
+        std::to_string(significance) + " robust deviations, " +
+        std::to_string(kShadowSignificance) + " needed)";
+    return out;
+  }
+
+  // Fine: every A-scan of the strip, sample by sample (the largest of the three samples nearest
+  // the surface less the mean of those two fine bins away), over slope, depth, direction and
+  // centre line about the coarse optimum.
+  const std::int64_t fine_gap = 2 * std::max<std::int64_t>(1, std::llround(10e-6 / g.dd));
+  struct Pose {
+    double t, z0, phi, dv;
+  };
+  const auto frame = [&](const Pose& pose, Eigen::Vector3d* fu, Eigen::Vector3d* fv,
+                         Eigen::Vector3d* fo) {
+    *fu = std::cos(pose.phi) * e_u + std::sin(pose.phi) * e_v;
+    *fv = beam.cross(*fu);
+    *fo = origin + pose.dv * e_v;
+  };
+  const auto fine_score = [&](const Pose& pose) {
+    Eigen::Vector3d fu, fv, fo;
+    frame(pose, &fu, &fv, &fo);
+    double sum = 0.0;
+    int n = 0;
+    for (const Scan& sc : strip_scans) {
+      const Eigen::Vector3d w0 = lateral_M(sc.ia, sc.ib) - fo;
+      const double u = w0.dot(fu), v = w0.dot(fv);
+      if (std::abs(v) > 0.9 * r) continue;
+      const double z = pose.z0 + u * pose.t -
+                       std::sqrt(std::max(0.0, r * r - v * v)) * std::sqrt(1.0 + pose.t * pose.t);
+      const std::int64_t k = std::llround((z - sc.d0) / g.dd);
+      if (k - 1 < sc.first || k + 1 >= sc.ceiling || k - fine_gap < 0 || k + fine_gap >= nd) {
+        continue;
+      }
+      const T* col = column_of(sc.ia, sc.ib);
+      const auto at = [&](std::int64_t j) { return standard(static_cast<double>(col[j * g.sd])); };
+      sum += std::max({at(k - 1), at(k), at(k + 1)}) - 0.5 * (at(k - fine_gap) + at(k + fine_gap));
+      ++n;
+    }
+    return n >= 8 ? sum / std::sqrt(static_cast<double>(n))
+                  : -std::numeric_limits<double>::infinity();
+  };
+  Pose pose{best_t, best_z0, 0.0, 0.0};
+  double score = fine_score(pose);
+  const double finest_pixel = std::min(pa, pb);
+  for (int round = 0; round < 2; ++round) {
+    const double scale = round == 0 ? 1.0 : 0.25;
+    for (int dt = -16; dt <= 16; ++dt) {
+      for (int dz = -8; dz <= 8; ++dz) {
+        const Pose trial{best_t + scale * dt * t_step / 8.0,
+                         pose.z0 + scale * dz * static_cast<double>(bin) * g.dd / 4.0, pose.phi,
+                         pose.dv};
+        const double value = fine_score(trial);
+        if (value > score) {
+          score = value;
+          pose = trial;
+        }
+      }
+    }
+    best_t = pose.t;
+    // The band's direction can be off by degrees where the strip is short.
+    const double phi_step = (round == 0 ? 0.4 : 0.05) * std::numbers::pi / 180.0;
+    for (int dp = -30; dp <= 30; ++dp) {
+      for (int dv = -8; dv <= 8; ++dv) {
+        const Pose trial{pose.t, pose.z0, pose.phi + dp * phi_step,
+                         pose.dv + scale * dv * finest_pixel / 4.0};
+        const double value = fine_score(trial);
+        if (value > score) {
+          score = value;
+          pose = trial;
+        }
+      }
+    }
+  }
+  Eigen::Vector3d fu, fv, fo;
+  frame(pose, &fu, &fv, &fo);
+  Cylinder cyl{fo + pose.z0 * beam, (fu + pose.t * beam).normalized()};
+
+  // Toward the tip: away from the strip's end at the field's side (the shaft comes in from
+  // there, or from above, and its shadow with it); where neither end is at a side, toward the
+  // deeper end (instruments reach the work from above); where both are, the tip is not in view.
+  double u_lo = std::numeric_limits<double>::infinity(), u_hi = -u_lo;
+  for (const auto& [ia, ib] : best) {
+    const double u = (lateral_M(ia, ib) - fo).dot(fu);
+    u_lo = std::min(u_lo, u);
+    u_hi = std::max(u_hi, u);
+  }
+  bool side_lo = false, side_hi = false;
+  const double end_band = 2.0 * std::max(pa, pb);
+  for (const auto& [ia, ib] : best) {
+    if (ia > 0 && ib > 0 && ia < na - 1 && ib < nb - 1) continue;
+    const double u = (lateral_M(ia, ib) - fo).dot(fu);
+    side_lo = side_lo || u <= u_lo + end_band;
+    side_hi = side_hi || u >= u_hi - end_band;
+  }
+  out.p_M_axis = cyl.c;
+  out.point_count = static_cast<int>(strip_scans.size());
+  for (const Scan& sc : strip_scans) {
+    Eigen::Vector3d q;
+    if (IntersectCylinder(cyl, r, lateral_M(sc.ia, sc.ib), beam, &q)) out.p_M_cloud.push_back(q);
+  }
+  out.fitted.assign(out.p_M_cloud.size(), true);
+  const std::string found =
+      "from the shaft's shadow: " + std::to_string(best.size()) +
+      " A-scans dark beneath in a strip 2r wide, the return summed along the cylinder " +
+      std::to_string(significance) + " robust deviations above the search's median";
+  if (side_lo && side_hi) {
+    out.status = ToolLocalizationStatus::kTipNotVisible;
+    out.z_M_tool = cyl.a.dot(beam) >= 0.0 ? cyl.a : Eigen::Vector3d(-cyl.a);
+    out.message = found + "; the strip reaches the field's sides at both ends";
+    return out;
+  }
+  const int toward = side_lo ? +1 : side_hi ? -1 : (pose.t >= 0.0 ? +1 : -1);
+  cyl.a *= toward;
+  out.z_M_tool = cyl.a;
+  if (cyl.a.dot(beam) <= -std::sin(kDescendingAngle)) {
+    out.status = ToolLocalizationStatus::kTipNotVisible;
+    out.z_M_tool = -cyl.a;
+    out.message = found +
+                  "; the strip reaches the field's side at its deeper end: the tip lies "
+                  "beyond the volume";
+    return out;
+  }
+  // The tip: A-scans near the strip's free end whose beam enters the cylinder at axial
+  // coordinate s meet the shaft (dark beneath: in the hole) if and only if s ≤ s_tip; those
+  // that show tissue beneath the shaft's place (lit deeper than it) are misses.
+  const double u_end = toward > 0 ? u_hi : u_lo;
+  const double reach_end = 2.0 * r + 3.0 * std::max(pa, pb) + options.lateral_resolution;
+  std::vector<std::pair<double, bool>> beams;
+  for (std::int64_t ib = 0; ib < nb; ++ib) {
+    for (std::int64_t ia = 0; ia < na; ++ia) {
+      const Eigen::Vector3d p0 = lateral_M(ia, ib);
+      const Eigen::Vector3d w0 = p0 - fo;
+      const double u = w0.dot(fu), v = w0.dot(fv);
+      if (std::abs(v) > 0.9 * r || std::abs(u - u_end) > reach_end) continue;
+      Eigen::Vector3d q;
+      if (!IntersectCylinder(cyl, r, p0, beam, &q)) continue;
+      const double kq = (q - p0).dot(beam) / g.dd;
+      const double sq = (q - cyl.c).dot(cyl.a);
+      if (kq < 0.0 || kq >= static_cast<double>(nd)) continue;
+      // Lit beneath the shaft's place: the beam passed it. Dark beneath where the tissue beside
+      // is lit deeper: the shaft stopped it. Neither: nothing tells.
+      if (deepest_tissue(ia, ib) > kq + static_cast<double>(w)) {
+        beams.emplace_back(sq, false);
+        continue;
+      }
+      bool beneath_beside = false;
+      for (const double sign : {-1.0, 1.0}) {
+        const Eigen::Vector3d q2 = volume.MToIndex(p0 + sign * (side + std::abs(v)) * fv);
+        const std::int64_t a = std::llround(q2[g.lateral[0]]), b = std::llround(q2[g.lateral[1]]);
+        if (a < 0 || b < 0 || a >= na || b >= nb) continue;
+        beneath_beside = beneath_beside || deepest_tissue(a, b) > kq + static_cast<double>(w);
+      }
+      if (beneath_beside) beams.emplace_back(sq, true);
+    }
+  }
+  std::sort(beams.begin(), beams.end());
+  const auto misses = static_cast<int>(
+      std::count_if(beams.begin(), beams.end(), [](const auto& b) { return !b.second; }));
+  if (misses == 0 || misses == static_cast<int>(beams.size())) {
+    out.status = ToolLocalizationStatus::kTipNotVisible;
+    out.message = found +
+                  "; no A-scan beyond the strip's end shows the beam passing where the "
+                  "shaft would go on";
+    return out;
+  }
+  // errors(j): misses before j plus hits at or after j.
+  int errors = static_cast<int>(beams.size()) - misses,
+      best_errors = std::numeric_limits<int>::max();
+  std::size_t split = 0;
+  for (std::size_t j = 0; j <= beams.size(); ++j) {
+    if (errors < best_errors) {
+      best_errors = errors;
+      split = j;
+    }
+    if (j < beams.size()) errors += beams[j].second ? -1 : +1;
+  }
+  double lo = -std::numeric_limits<double>::infinity(),
+         hi = std::numeric_limits<double>::infinity();
+  for (std::size_t j = 0; j < split; ++j) {
+    if (beams[j].second) lo = std::max(lo, beams[j].first);
+  }
+  for (std::size_t j = split; j < beams.size(); ++j) {
+    if (!beams[j].second) hi = std::min(hi, beams[j].first);
+  }
+  if (!std::isfinite(lo) || !std::isfinite(hi)) {
+    out.status = ToolLocalizationStatus::kTipNotVisible;
+    out.message = found + "; the A-scans at the strip's end do not bracket the tip";
+    return out;
+  }
+  const double s_tip = 0.5 * (lo + hi);
+  out.status = ToolLocalizationStatus::kOk;
+  out.p_M_tip = cyl.c + s_tip * cyl.a;
+  out.tip_uncertainty = (hi - lo) / std::sqrt(12.0);
+  out.message = found + "; tip from the strip's end (" + std::to_string(best_errors) + " of " +
+                std::to_string(beams.size()) + " A-scans contradict it)";
   return out;
 }
 
@@ -1242,33 +1931,43 @@ ToolLocalization LocalizeTool(const Volume& volume, const ToolLocalizationOption
   if (volume.voxel_count() == 0) {
     throw std::invalid_argument("LocalizeTool: the volume is empty");
   }
-  const auto localize = [&](const ToolLocalizationOptions& o) {
+  // The voxel type's instantiation of `run` (a generic lambda given a value of that type).
+  const auto by_type = [&](const auto& run) {
     switch (volume.type()) {
       case VoxelType::kUInt8:
-        return Localize<std::uint8_t>(volume, o);
+        return run(std::uint8_t{});
       case VoxelType::kUInt16:
-        return Localize<std::uint16_t>(volume, o);
+        return run(std::uint16_t{});
       case VoxelType::kFloat32:
-        return Localize<float>(volume, o);
+        return run(float{});
     }
-    return ToolLocalization{};
+    return decltype(run(std::uint8_t{})){};
+  };
+  const ScanStatistics stats =
+      by_type([&](auto voxel) { return MeasureScan<decltype(voxel)>(volume); });
+  const auto found = [](const ToolLocalization& r) {
+    return r.status == ToolLocalizationStatus::kOk ||
+           r.status == ToolLocalizationStatus::kTipNotVisible;
   };
   // First the surface above the threshold alone; where that finds no tool, or too little of
-  // one, the surface grown down to the low threshold (a coarse axial grid, a faint shaft).
+  // one, the surface grown down to the low threshold (a coarse axial grid, a faint shaft); where
+  // neither does, the shaft's shadow (a return too faint for any one A-scan).
   ToolLocalizationOptions strict = options;
   strict.low_threshold_fraction = options.threshold_fraction;
-  ToolLocalization first = localize(strict);
-  if (first.status == ToolLocalizationStatus::kOk ||
-      first.status == ToolLocalizationStatus::kTipNotVisible ||
-      options.low_threshold_fraction == options.threshold_fraction) {
-    return first;
+  ToolLocalization first =
+      by_type([&](auto voxel) { return Localize<decltype(voxel)>(volume, strict, stats); });
+  if (found(first)) return first;
+  if (options.low_threshold_fraction != options.threshold_fraction) {
+    ToolLocalization second =
+        by_type([&](auto voxel) { return Localize<decltype(voxel)>(volume, options, stats); });
+    if (found(second)) {
+      second.message += "; surface grown to the low threshold";
+      return second;
+    }
   }
-  ToolLocalization second = localize(options);
-  if (second.status == ToolLocalizationStatus::kOk ||
-      second.status == ToolLocalizationStatus::kTipNotVisible) {
-    second.message += "; surface grown to the low threshold";
-    return second;
-  }
+  ToolLocalization third = by_type(
+      [&](auto voxel) { return LocalizeFromShadow<decltype(voxel)>(volume, options, stats); });
+  if (found(third)) return third;
   return first;
 }
 

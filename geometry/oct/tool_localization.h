@@ -133,6 +133,16 @@ struct ToolLocalization {
 ///     axial coordinates where their A-scans meet the fitted cylinder, counting the A-scans with
 ///     at least half the shaft's specular amplitude (the half-amplitude contour of the rim blurred
 ///     by the lateral point-spread function is the rim); the tip is the end of the centerline.
+///     Where the cloud touches the boundary at both ends, the tip is at the one end beyond which
+///     A-scans show the beam passing where the shaft would go on, if its end face lies wholly
+///     inside the field (else kTipNotVisible);
+///  6. where no surface is found (a steep shaft's return falls as cos³ of its elevation), the
+///     shaft's shadow: a hole 2r wide in the map of each A-scan's lit length, its direction and
+///     centre line from the band 2r wide that holds most of it, the slope and depth of the axis
+///     from a matched filter summing the strip's samples where the cylinder would put its
+///     surface (it must stand 8 robust deviations above the search's median), the tip where the
+///     strip ends (A-scans dark beneath where the tissue beside is lit, against those lit beneath
+///     the shaft's place).
 /// Honours any axis order of the volume (through depth_axis(), lateral_axes(), IndexToM).
 /// Results in M [m]. Allocates; not for the real-time path.
 /// @throws std::invalid_argument for an empty volume or out-of-range options (the message names

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <functional>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <string>
@@ -247,11 +248,31 @@ TEST(RandomizedLocalizationSweep, AcceptanceSet) { Sweep(300, 200, 100'000, {}, 
 // regression fails here); the acceptance bars are the acceptance set's, which it does not meet
 // yet (see the README's "Perception on randomized scans").
 TEST(RandomizedLocalization, SeededSubset) {
-  // Measured: 77.5 % detected (31 of 40), tip RMS 258 µm (steep shafts whose deeper part is too
-  // faint to show, their tip put up to 1.2 mm short along the axis), axis RMS 0.93°, all 20
-  // tool-free volumes clean; one volume less each (tip and axis: a little above the figure).
-  constexpr Bars kToday = {0.75, 280 * kUm, 1.0 * kDeg, 0.95};
+  // Measured: 87.5 % detected (35 of 40), tip RMS 238 µm (steep shafts whose deeper part is too
+  // faint to show, their tip put up to 1.2 mm short along the axis), axis RMS 0.98° (a shaft
+  // at 21° found by its shadow, seed 44, 2.3° off), all 20 tool-free volumes clean; one volume
+  // less each (tip and axis: a little above the figure).
+  constexpr Bars kToday = {0.85, 250 * kUm, 1.05 * kDeg, 0.95};
   Sweep(40, 20, 1, {.max_voxels = 4'000'000}, kToday);
+}
+
+// The tool volume of `seed` at the acceptance set's size (6 M voxels), of the kind its parity
+// gives (odd: anterior).
+ScanConditions ToolScan(std::uint64_t seed) {
+  const EyeKind kind = seed % 2 ? EyeKind::kAnterior : EyeKind::kPosterior;
+  return test::SampleScanConditions(seed, kind, ToolMode::kTool);
+}
+
+// Expects the tool of `c` (with the shaft in view) detected, and a tip in the field within the
+// given distance and the axis within the given angle of the truth.
+void ExpectDetected(const ScanConditions& c, double max_tip_error, double max_axis_error) {
+  ASSERT_GE(test::ShaftInView(c.tool, c.field_of_view).length, kMinShaftInView) << c.seed;
+  const Outcome o = LocalizeRandomized(c);
+  EXPECT_TRUE(o.detected) << o.line;
+  if (o.detected && c.tip_in_field) {
+    EXPECT_LE(o.tip_error, max_tip_error) << o.line;
+    EXPECT_LE(o.axis_error, max_axis_error) << o.line;
+  }
 }
 
 // Seeded volumes on which a tip was once invented, each a case whose truth the generator knows.
@@ -301,11 +322,53 @@ TEST(RandomizedLocalization, TakesNoTissueSurfaceForATool) {
 // noise' own 97th percentile is the least a lit sample must reach.
 TEST(RandomizedLocalization, FindsTheShaftOnDisplaysThatShowTheNoiseBright) {
   for (const std::uint64_t seed : {700013, 700022, 700059}) {
+    ExpectDetected(ToolScan(seed), std::numeric_limits<double>::infinity(),
+                   std::numeric_limits<double>::infinity());
+  }
+}
+
+// Seeded volumes of the acceptance set's size whose steep shaft (66–74° below horizontal)
+// returns too faint a specular line for any one A-scan to show it (the return falls as cos³ of
+// the elevation), while its shadow, a strip 2r wide dark beneath, is plain: the return summed
+// along the cylinder over the strip's A-scans stands out, and the strip's end is the tip. The
+// tips in the field (posterior eyes) must come out within 60 µm and 1° (lateral pixels of
+// 13–36 µm, B-scans 16–200 µm apart; the figures measured are 5–17 µm and 0.1–0.5°); the
+// anterior ones' tips lie beyond the field and must be reported `tip_not_visible`. Without the
+// shadow, all six are `no_tool` or `too_few_points`.
+TEST(RandomizedLocalization, FindsASteepShaftWhoseReturnOnlyItsShadowShows) {
+  for (const std::uint64_t seed : {100034, 100110, 100182, 100350, 100003, 100019}) {
+    const ScanConditions c = ToolScan(seed);
+    ASSERT_GE(c.tool_elevation, 60 * kDeg) << seed;
+    ASSERT_EQ(c.tip_in_field, c.kind == EyeKind::kPosterior) << seed;
+    ExpectDetected(c, 60 * kUm, 1.0 * kDeg);
+  }
+}
+
+// Tool-free seeded volumes of the acceptance set's size with a hole in the map of lit lengths
+// shaped as a shaft's shadow strip (a run of A-scans lit less than those beside, 2r across):
+// nothing adds up along any cylinder over it (the matched filter's best 3.6–6.9 robust
+// deviations above the search's median, 8 needed). Without that bar all three report a tool.
+TEST(RandomizedLocalization, TakesNoShadowAlongWhichNoReturnAddsUpForATool) {
+  for (const std::uint64_t seed : {100175, 100011, 100147}) {
     const EyeKind kind = seed % 2 ? EyeKind::kAnterior : EyeKind::kPosterior;
-    const ScanConditions c = test::SampleScanConditions(seed, kind, ToolMode::kTool);
-    ASSERT_GE(test::ShaftInView(c.tool, c.field_of_view).length, kMinShaftInView) << seed;
-    const Outcome o = LocalizeRandomized(c);
-    EXPECT_TRUE(o.detected) << o.line;
+    const Outcome o = LocalizeRandomized(test::SampleScanConditions(seed, kind, ToolMode::kNoTool));
+    EXPECT_FALSE(o.false_tool) << o.line;
+  }
+}
+
+// Seeded volumes whose shaft touches the volume's boundary at both ends of its cloud with the
+// tip in the field: a shaft nearly as wide as the field (0.76 mm in 0.80 mm) touches its sides
+// all along, or the rim of tissue it nears reaches a side. The tip is the end beyond which the
+// A-scans show the beam passing where the shaft would go on; all four had been reported
+// `tip_not_visible`. Two tips beyond the field stay `tip_not_visible`: a shaft that crosses the
+// field shows that at neither end (100002), and an end so near a side that its end face would
+// cross it is where the shaft leaves the field (100249, a cloud of the shaft seen partly through
+// the cornea, had been given a tip there).
+TEST(RandomizedLocalization, FindsTheTipOfACloudTouchingTheBoundaryAtBothEnds) {
+  for (const std::uint64_t seed : {100219, 100282, 100335, 100340, 100002, 100249}) {
+    const ScanConditions c = ToolScan(seed);
+    ASSERT_EQ(c.tip_in_field, seed != 100002 && seed != 100249) << seed;
+    ExpectDetected(c, 20 * kUm, 0.5 * kDeg);
   }
 }
 
