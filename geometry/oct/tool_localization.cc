@@ -1873,9 +1873,18 @@ ToolLocalization LocalizeFromShadow(const Volume& volume, const ToolLocalization
   for (std::size_t j = split; j < beams.size(); ++j) {
     if (!beams[j].second) hi = std::min(hi, beams[j].first);
   }
-  if (!std::isfinite(lo) || !std::isfinite(hi)) {
+  // A beam beyond the tip cannot meet the shaft: where those past the split are not mostly seen
+  // passing (at least three, and three for each that meets it), the split is a stretch the
+  // shadow cannot show (the shaft over fluid with nothing beneath in range), not its end.
+  int hits_after = 0, misses_after = 0;
+  for (std::size_t j = split; j < beams.size(); ++j)
+    (beams[j].second ? hits_after : misses_after)++;
+  if (!std::isfinite(lo) || !std::isfinite(hi) || misses_after < 3 ||
+      3 * hits_after > misses_after) {
     out.status = ToolLocalizationStatus::kTipNotVisible;
-    out.message = found + "; the A-scans at the strip's end do not bracket the tip";
+    out.message = found + "; the A-scans at the strip's end do not bracket the tip (" +
+                  std::to_string(misses_after) + " seen passing beyond it, " +
+                  std::to_string(hits_after) + " meeting the shaft)";
     return out;
   }
   const double s_tip = 0.5 * (lo + hi);

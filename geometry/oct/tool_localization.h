@@ -142,7 +142,8 @@ struct ToolLocalization {
 ///     from a matched filter summing the strip's samples where the cylinder would put its
 ///     surface (it must stand 8 robust deviations above the search's median), the tip where the
 ///     strip ends (A-scans dark beneath where the tissue beside is lit, against those lit beneath
-///     the shaft's place).
+///     the shaft's place), where the A-scans past it are mostly seen passing (else
+///     kTipNotVisible).
 /// Honours any axis order of the volume (through depth_axis(), lateral_axes(), IndexToM).
 /// Results in M [m]. Allocates; not for the real-time path.
 /// @throws std::invalid_argument for an empty volume or out-of-range options (the message names

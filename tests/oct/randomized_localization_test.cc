@@ -248,11 +248,11 @@ TEST(RandomizedLocalizationSweep, AcceptanceSet) { Sweep(300, 200, 100'000, {}, 
 // regression fails here); the acceptance bars are the acceptance set's, which it does not meet
 // yet (see the README's "Perception on randomized scans").
 TEST(RandomizedLocalization, SeededSubset) {
-  // Measured: 87.5 % detected (35 of 40), tip RMS 238 µm (steep shafts whose deeper part is too
-  // faint to show, their tip put up to 1.2 mm short along the axis), axis RMS 0.98° (a shaft
+  // Measured: 85.0 % detected (34 of 40), tip RMS 242 µm (steep shafts whose deeper part is too
+  // faint to show, their tip put up to 1.2 mm short along the axis), axis RMS 1.00° (a shaft
   // at 21° found by its shadow, seed 44, 2.3° off), all 20 tool-free volumes clean; one volume
   // less each (tip and axis: a little above the figure).
-  constexpr Bars kToday = {0.85, 250 * kUm, 1.05 * kDeg, 0.95};
+  constexpr Bars kToday = {0.825, 250 * kUm, 1.05 * kDeg, 0.95};
   Sweep(40, 20, 1, {.max_voxels = 4'000'000}, kToday);
 }
 
@@ -341,6 +341,26 @@ TEST(RandomizedLocalization, FindsASteepShaftWhoseReturnOnlyItsShadowShows) {
     ASSERT_GE(c.tool_elevation, 60 * kDeg) << seed;
     ASSERT_EQ(c.tip_in_field, c.kind == EyeKind::kPosterior) << seed;
     ExpectDetected(c, 60 * kUm, 1.0 * kDeg);
+  }
+}
+
+// Seeded anterior volumes (of the set no rule was examined on before this one) whose shaft
+// crosses the cornea steeply and goes on over the dark chamber with nothing beneath it in
+// range: its shadow shows in the cornea only, and the strip ends where the cornea does, 0.6 and
+// 2.2 mm short of the tip. Beyond that end no A-scan shows the beam passing (the two that seem
+// to are where the shaft leaves the cornea's back, followed by two that meet it), so the tip is
+// not in view — reported `tip_not_visible` with the axis, not a tip. Without the rule that the
+// A-scans past the split be mostly seen passing, both give `ok` with those tips.
+TEST(RandomizedLocalization, GivesNoTipWhereNothingBeyondTheShadowShowsTheBeamPassing) {
+  for (const std::uint64_t seed : {900145, 900021}) {
+    const ScanConditions c = ToolScan(seed);
+    ASSERT_TRUE(c.tip_in_field) << seed;
+    const RandomizedScan scan = test::MakeRandomizedScan(c);
+    const ToolLocalization r = LocalizeTool(scan.phantom.volume, OptionsFor(c));
+    EXPECT_EQ(r.status, ToolLocalizationStatus::kTipNotVisible) << seed << ": " << r.message;
+    if (r.status == ToolLocalizationStatus::kTipNotVisible) {
+      EXPECT_LE(AngleBetween(r.z_M_tool, c.tool.axis), 1.0 * kDeg) << seed << ": " << r.message;
+    }
   }
 }
 
