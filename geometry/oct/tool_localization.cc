@@ -1361,23 +1361,29 @@ ToolLocalization LocalizeFromShadow(const Volume& volume, const ToolLocalization
   };
 
   // Tissue is where the window of ±20 µm about a sample is more than half lit (a thin specular
-  // peak is not; a tissue's speckle is): the deepest such sample of an A-scan, −1 where none.
-  // Asked of the few A-scans at the strip.
+  // peak is not; a tissue's speckle is). Of A-scan (ia, ib) from sample `from` on: the first
+  // such sample (nd where none) when `first`, else the last (−1 where none). Asked of the few
+  // A-scans at the strip.
   const std::int64_t w = std::max<std::int64_t>(2, std::llround(20e-6 / g.dd));
-  const auto deepest_tissue = [&](std::int64_t ia, std::int64_t ib) {
+  const auto tissue_sample = [&](std::int64_t ia, std::int64_t ib, std::int64_t from, bool first) {
     const T* col = column_of(ia, ib);
     const auto is_lit = [&](std::int64_t k) {
       return k >= 0 && k<nd&& static_cast<double>(col[k * g.sd])> levels.lit;
     };
-    std::int64_t lit = 0;
-    for (std::int64_t k = 0; k <= std::min(nd - 1, w); ++k) lit += is_lit(k);
-    double deepest = -1.0;
-    for (std::int64_t k = 0; k < nd; ++k) {
-      // lit = lit samples in [k − w, k + w].
-      if (2 * lit > 2 * w + 1) deepest = static_cast<double>(k);
+    std::int64_t lit = 0;  // lit samples in [k − w, k + w]
+    for (std::int64_t k = from - w; k <= from + w; ++k) lit += is_lit(k);
+    std::int64_t found = first ? nd : -1;
+    for (std::int64_t k = from; k < nd; ++k) {
+      if (2 * lit > 2 * w + 1) {
+        found = k;
+        if (first) break;
+      }
       lit += is_lit(k + w + 1) - is_lit(k - w);
     }
-    return deepest;
+    return found;
+  };
+  const auto deepest_tissue = [&](std::int64_t ia, std::int64_t ib) {
+    return static_cast<double>(tissue_sample(ia, ib, 0, false));
   };
   // How many samples of each A-scan are lit, in one pass over the volume: a tissue's speckle
   // mostly is, the noise in 3 % of the samples wherever they lie.
@@ -1398,22 +1404,21 @@ ToolLocalization LocalizeFromShadow(const Volume& volume, const ToolLocalization
   // tissue ends (the lens' cortex) varies by millimetres from one A-scan to the next, how much
   // of it is lit far less. A lone A-scan lit long (a speckle run) would raise the closing about
   // it: a 3×3 median first.
-  std::vector<double> feature = lit_length;
+  std::vector<double> feature(lit_length.size());
   {
-    std::vector<double> filtered(lit_length.size()), window;
+    std::vector<double> window;
     for (std::int64_t ib = 0; ib < nb; ++ib) {
       for (std::int64_t ia = 0; ia < na; ++ia) {
         window.clear();
         for (std::int64_t db = -1; db <= 1; ++db) {
           for (std::int64_t da = -1; da <= 1; ++da) {
             const std::int64_t a = ia + da, b = ib + db;
-            if (a >= 0 && b >= 0 && a < na && b < nb) window.push_back(feature[index(a, b)]);
+            if (a >= 0 && b >= 0 && a < na && b < nb) window.push_back(lit_length[index(a, b)]);
           }
         }
-        filtered[index(ia, ib)] = Quantile(&window, 0.5);
+        feature[index(ia, ib)] = Quantile(&window, 0.5);
       }
     }
-    feature.swap(filtered);
   }
   const double reach = r + options.lateral_resolution + std::max(pa, pb);
   const std::int64_t ha = std::max<std::int64_t>(1, std::llround(reach / pa));
@@ -1552,19 +1557,7 @@ ToolLocalization LocalizeFromShadow(const Volume& volume, const ToolLocalization
       const Eigen::Vector3d q = volume.MToIndex(p_M + sign * side * e_v);
       const std::int64_t a = std::llround(q[g.lateral[0]]), b = std::llround(q[g.lateral[1]]);
       if (a < 0 || b < 0 || a >= na || b >= nb || hole[index(a, b)]) continue;
-      const T* col = column_of(a, b);
-      const auto is_lit = [&](std::int64_t k) {
-        return k >= 0 && k<nd&& static_cast<double>(col[k * g.sd])> levels.lit;
-      };
-      std::int64_t lit = 0;
-      for (std::int64_t k = from - w; k <= from + w; ++k) lit += is_lit(k);
-      for (std::int64_t k = std::max<std::int64_t>(0, from); k < top; ++k) {
-        if (2 * lit > 2 * w + 1) {
-          top = k;
-          break;
-        }
-        lit += is_lit(k + w + 1) - is_lit(k - w);
-      }
+      top = std::min(top, tissue_sample(a, b, from, true));
     }
     return top;
   };
